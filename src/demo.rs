@@ -13,7 +13,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use gesticulate_runtime::bus::Bus;
 use gesticulate_runtime::csv::PoseFrame;
-use gesticulate_runtime::launch::{LaunchFile, RunningGraph, SupervisorEvent};
+use gesticulate_runtime::launch::{Graph, LaunchFile, Registry, RunningGraph, SupervisorEvent};
 use gesticulate_runtime::msg::{RobotCommand, RobotEventKind, Skeleton, SpeechRequest};
 use gesticulate_runtime::services::{self, Delivery};
 
@@ -80,7 +80,7 @@ struct UtteranceReport {
     wall_s: f64,
 }
 
-pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
+pub fn demo(args: DemoArgs, registry: &Registry) -> anyhow::Result<()> {
     let out = args.output.clone();
     std::fs::create_dir_all(&out).with_context(|| format!("cannot create {}", out.display()))?;
     let out = out.canonicalize()?;
@@ -142,7 +142,7 @@ pub fn demo(args: DemoArgs) -> anyhow::Result<()> {
     let speech = bus.speech_client()?;
 
     tracing::info!("starting the graph of {}", launch.display());
-    let graph = RunningGraph::start(file, exe)?;
+    let graph = RunningGraph::start(Graph::new(file, registry)?, exe)?;
     let mut session = Session {
         video: video::VideoComposer::create(&out.join("demo.avi"), VIDEO_FPS)?,
         commands: Vec::new(),

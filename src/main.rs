@@ -1,53 +1,25 @@
-//! `gesticulate`: one binary, a subcommand a role or tool. Everything else lives in the
-//! workspace's crates; this file only dispatches.
+//! `gesticulate`: one binary, a subcommand a role or tool. The roles come from the
+//! registry ([`roles::registry`]); everything else lives in the workspace's crates and
+//! this file only dispatches.
 
-use clap::{Parser, Subcommand};
+use clap::{Command, FromArgMatches, Subcommand};
 
 mod demo;
+mod roles;
 
-#[derive(Parser)]
-#[command(
-    name = "gesticulate",
-    version,
-    about = "Talking gestures for a Pepper robot, learned by observation, over shared memory"
-)]
-struct Cli {
-    #[command(subcommand)]
-    command: Command,
-}
-
+// The tools: subcommands that are not nodes of a graph.
 #[derive(Subcommand)]
-enum Command {
-    // Roles.
-    /// Publish skeletons from a sensor backend (replay, udp, synthetic, camera-pose).
-    Skeleton(gesticulate_publishers::cli::SkeletonArgs),
-    /// Publish camera frames (opencv, synthetic gloves).
-    Camera(gesticulate_publishers::cli::CameraArgs),
-    /// Classify glove colours into wrist yaw.
-    Hands(gesticulate_retargeter::cli::HandsArgs),
-    /// Map skeletons onto Pepper's joints (online, or offline with --input/--output).
-    Retarget(gesticulate_retargeter::cli::RetargetArgs),
-    /// Serve units of movement from an ONNX generator (or write them with --output).
-    Generate(gesticulate_generator::cli::GenerateArgs),
-    /// Turn speech requests and poses into robot commands.
-    Sink(gesticulate_naoqi_sink::cli::SinkArgs),
-    // Tools.
+enum Tool {
     /// Run the whole pipeline on the embedded default (or a robot with --robot).
     Demo(demo::DemoArgs),
-    /// Launch and supervise a graph of nodes from a launch file.
-    Run(gesticulate_runtime::cli::RunArgs),
+    /// Launch and supervise a graph of nodes from a launch file (or --check it).
+    Run(gesticulate_runtime::launch::RunArgs),
     /// Send a speech request to the sink.
     Say(gesticulate_naoqi_sink::cli::SayArgs),
     /// List the services and nodes alive.
     List(gesticulate_runtime::cli::ListArgs),
     /// Print the messages of a service, one line each.
     Echo(gesticulate_runtime::cli::EchoArgs),
-    /// Rate and latency of a service.
-    Stats(gesticulate_runtime::cli::StatsArgs),
-    /// Record services to MCAP.
-    Record(gesticulate_runtime::cli::RecordArgs),
-    /// Publish an MCAP recording again.
-    Play(gesticulate_runtime::cli::PlayArgs),
     /// Convert a recording of another format into the skeleton CSV.
     Import(gesticulate_publishers::cli::ImportArgs),
     /// Cut recordings into a units-of-movement dataset.
@@ -60,29 +32,49 @@ enum Command {
     Bench(gesticulate_bench::cli::BenchArgs),
 }
 
+impl Tool {
+    fn run(self, registry: &gesticulate_runtime::launch::Registry) -> anyhow::Result<()> {
+        match self {
+            Tool::Demo(a) => demo::demo(a, registry),
+            Tool::Run(a) => gesticulate_runtime::launch::run(a, registry),
+            Tool::Say(a) => gesticulate_naoqi_sink::cli::say(a),
+            Tool::List(a) => gesticulate_runtime::cli::list(a),
+            Tool::Echo(a) => gesticulate_runtime::cli::echo(a),
+            Tool::Import(a) => gesticulate_publishers::cli::import(a),
+            Tool::Dataset(a) => gesticulate_generator::cli::dataset(a),
+            Tool::Train(a) => gesticulate_generator::cli::train(a),
+            Tool::Eval(a) => gesticulate_generator::cli::eval(a),
+            Tool::Bench(a) => gesticulate_bench::cli::bench(a, registry),
+        }
+    }
+}
+
+/// The command line: the registry's roles first, then the tools.
+fn command(registry: &gesticulate_runtime::launch::Registry) -> Command {
+    let cli = Command::new("gesticulate")
+        .version(env!("CARGO_PKG_VERSION"))
+        .subcommand_required(true)
+        .arg_required_else_help(true);
+    let cli = registry
+        .roles()
+        .fold(cli, |cli, role| cli.subcommand(role.command()));
+    Tool::augment_subcommands(cli)
+        .about("Talking gestures for a Pepper robot, learned by observation, over shared memory")
+}
+
 fn main() -> std::process::ExitCode {
-    let cli = Cli::parse();
+    let registry = roles::registry();
+    let matches = command(&registry).get_matches();
     gesticulate_runtime::log::init();
-    let result = match cli.command {
-        Command::Skeleton(a) => gesticulate_publishers::cli::skeleton(a),
-        Command::Camera(a) => gesticulate_publishers::cli::camera(a),
-        Command::Hands(a) => gesticulate_retargeter::cli::hands(a),
-        Command::Retarget(a) => gesticulate_retargeter::cli::retarget(a),
-        Command::Generate(a) => gesticulate_generator::cli::generate(a),
-        Command::Sink(a) => gesticulate_naoqi_sink::cli::sink(a),
-        Command::Demo(a) => demo::demo(a),
-        Command::Run(a) => gesticulate_runtime::cli::run(a),
-        Command::Say(a) => gesticulate_naoqi_sink::cli::say(a),
-        Command::List(a) => gesticulate_runtime::cli::list(a),
-        Command::Echo(a) => gesticulate_runtime::cli::echo(a),
-        Command::Stats(a) => gesticulate_runtime::cli::stats(a),
-        Command::Record(a) => gesticulate_runtime::cli::record(a),
-        Command::Play(a) => gesticulate_runtime::cli::play(a),
-        Command::Import(a) => gesticulate_publishers::cli::import(a),
-        Command::Dataset(a) => gesticulate_generator::cli::dataset(a),
-        Command::Train(a) => gesticulate_generator::cli::train(a),
-        Command::Eval(a) => gesticulate_generator::cli::eval(a),
-        Command::Bench(a) => gesticulate_bench::cli::bench(a),
+    registry.install_config_sections();
+    let role = matches
+        .subcommand()
+        .and_then(|(name, args)| Some((registry.get(name)?, args)));
+    let result = match role {
+        Some((role, args)) => role.run(args),
+        None => Tool::from_arg_matches(&matches)
+            .map_err(anyhow::Error::from)
+            .and_then(|tool| tool.run(&registry)),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
@@ -91,5 +83,13 @@ fn main() -> std::process::ExitCode {
             eprintln!("error: {e:#}");
             std::process::ExitCode::FAILURE
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_command_line_is_well_formed() {
+        super::command(&super::roles::registry()).debug_assert();
     }
 }

@@ -170,3 +170,99 @@ fn bad_launch_files_give_one_line_errors() {
     );
     assert_eq!(err.trim().lines().count(), 1, "{err}");
 }
+
+/// The repository's own launch files, with what `demo` and the README set.
+const SHIPPED: [&str; 3] = ["launch/demo.toml", "launch/robot.toml", "launch/bench.toml"];
+
+#[test]
+fn run_check_passes_every_shipped_launch_file() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    for file in SHIPPED {
+        let out = Command::new(EXE)
+            .current_dir(root)
+            .args(["run", "--check", file])
+            .output()
+            .unwrap();
+        let text = String::from_utf8_lossy(&out.stdout);
+        assert!(
+            out.status.success(),
+            "{file}: {text}{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(
+            text.contains("reads:") && text.contains("writes:"),
+            "{text}"
+        );
+        assert!(text.contains("ok: every service"), "{text}");
+    }
+}
+
+#[test]
+fn run_check_names_the_node_and_the_service_of_a_gap() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases = [
+        // A retargeter with no skeleton source.
+        (
+            "no_source.toml",
+            "[[node]]\nname = \"retarget\"\nrole = \"retarget\"\n",
+            ["`retarget`", "gesticulate/skeleton"],
+        ),
+        // A recorder of a misspelt service.
+        (
+            "typo.toml",
+            "[[node]]\nname = \"skeleton\"\nrole = \"skeleton\"\nargs = [\"--source\", \"synthetic\"]\n\
+             [[node]]\nname = \"rec\"\nrole = \"record\"\nargs = [\"--output\", \"x.mcap\", \"gesticulate/skeletn\"]\n",
+            ["`rec`", "skeletn"],
+        ),
+    ];
+    for (file, text, needles) in cases {
+        let path = dir.path().join(file);
+        std::fs::write(&path, text).unwrap();
+        let out = Command::new(EXE)
+            .args(["run", "--check"])
+            .arg(&path)
+            .output()
+            .unwrap();
+        let all = format!(
+            "{}{}",
+            String::from_utf8_lossy(&out.stdout),
+            String::from_utf8_lossy(&out.stderr)
+        );
+        assert!(!out.status.success(), "{file}: must fail: {all}");
+        for needle in needles {
+            assert!(all.contains(needle), "{file}: names {needle}: {all}");
+        }
+        assert!(!all.contains("panicked"), "{all}");
+    }
+}
+
+#[test]
+fn run_refuses_a_graph_with_a_gap_before_starting_anything() {
+    let dir = tempfile::tempdir().unwrap();
+    let marker = dir.path().join("started.mcap");
+    // The recorder would create its file at once; the retargeter has no source.
+    let text = format!(
+        "[[node]]\nname = \"rec\"\nrole = \"record\"\nargs = [\"--output\", \"{}\"]\n\
+         [[node]]\nname = \"retarget\"\nrole = \"retarget\"\n",
+        marker.display()
+    );
+    let path = dir.path().join("gap.toml");
+    std::fs::write(&path, text).unwrap();
+    let (prefix, _graph) = support::graph("gtgap");
+    let out = Command::new(EXE)
+        .args(["run", "--duration", "3"])
+        .arg(&path)
+        .env(PREFIX_ENV, &prefix)
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success(), "{err}");
+    assert!(
+        err.contains("`retarget`")
+            && err.contains("gesticulate/skeleton")
+            && err.contains("gap.toml"),
+        "{err}"
+    );
+    assert!(!err.contains("started"), "nothing is started: {err}");
+    assert!(!marker.exists(), "the recorder was started");
+}

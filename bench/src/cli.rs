@@ -69,7 +69,10 @@ pub struct BenchArgs {
 }
 
 /// Runs `gesticulate bench`.
-pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
+pub fn bench(
+    args: BenchArgs,
+    registry: &gesticulate_runtime::launch::Registry,
+) -> anyhow::Result<()> {
     if let Some(transport) = args.peer {
         return run_peer(&PeerArgs {
             transport,
@@ -161,7 +164,7 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
                 "bench: graph of launch/bench.toml, source at {} Hz, {:?} of commands",
                 plan.rate_hz, plan.collect
             );
-            let outcome = crate::graph::run(&plan)
+            let outcome = crate::graph::run(&plan, registry)
                 .with_context(|| format!("the graph with its source at {} Hz", plan.rate_hz))?;
             if is_paced {
                 end_to_end = Some(outcome.end_to_end);
@@ -177,7 +180,7 @@ pub fn bench(args: BenchArgs) -> anyhow::Result<()> {
     } else {
         eprintln!("bench: restarts of a SIGKILLed node");
         let times = if args.tiny { 1 } else { 3 };
-        crate::graph::restarts(times).context("the restart benchmark")?
+        crate::graph::restarts(times, registry).context("the restart benchmark")?
     };
 
     let report = Report {

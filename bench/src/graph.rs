@@ -13,7 +13,7 @@ use hdrhistogram::Histogram;
 use serde::Serialize;
 
 use gesticulate_runtime::bus::{Bus, LeftoversGuard, Message};
-use gesticulate_runtime::launch::{LaunchFile, RunningGraph};
+use gesticulate_runtime::launch::{Graph, LaunchFile, Registry, RunningGraph};
 use gesticulate_runtime::msg::{Header, RobotCommand, RobotEventKind};
 use gesticulate_runtime::services::{self, Delivery};
 
@@ -132,7 +132,7 @@ impl Drop for OutDir {
 
 /// Launches the benchmark graph in shared memory of its own, waits for its first robot
 /// command, collects for `plan.collect` and stops it.
-pub fn run(plan: &GraphPlan) -> anyhow::Result<GraphOutcome> {
+pub fn run(plan: &GraphPlan, registry: &Registry) -> anyhow::Result<GraphOutcome> {
     let prefix = unique_prefix();
     // Dropped last, after the graph and this process's ports.
     let _leftovers = LeftoversGuard(prefix.clone());
@@ -150,7 +150,8 @@ pub fn run(plan: &GraphPlan) -> anyhow::Result<GraphOutcome> {
     let poses = bus.subscriber(&services::POSE, Delivery::Lossless)?;
     let robot = bus.subscriber(&services::ROBOT, Delivery::Lossless)?;
     let exe = std::env::current_exe().context("finding this binary to start the graph")?;
-    let graph = RunningGraph::start(file, exe).context("starting the graph")?;
+    let graph =
+        RunningGraph::start(Graph::new(file, registry)?, exe).context("starting the graph")?;
 
     let started = Instant::now();
     let first = loop {
@@ -202,7 +203,7 @@ pub struct Restart {
 /// Kills the synthetic skeleton source of a one-node graph with SIGKILL `times` times and
 /// measures how long the stream is gone each time. The supervisor runs on this thread, so
 /// the pid it started is known exactly.
-pub fn restarts(times: usize) -> anyhow::Result<Vec<Restart>> {
+pub fn restarts(times: usize, registry: &Registry) -> anyhow::Result<Vec<Restart>> {
     use gesticulate_runtime::launch::{Supervisor, SupervisorEvent};
     let prefix = unique_prefix();
     // Dropped last, after the graph and this process's ports.
@@ -215,7 +216,7 @@ pub fn restarts(times: usize) -> anyhow::Result<Vec<Restart>> {
     let bus = Bus::new("bench-restart")?;
     let skeletons = bus.subscriber(&services::SKELETON, Delivery::Newest)?;
     let exe = std::env::current_exe().context("finding this binary to start the graph")?;
-    let mut supervisor = Supervisor::new(file, exe)?;
+    let mut supervisor = Supervisor::new(Graph::new(file, registry)?, exe);
     let mut out = Vec::with_capacity(times);
     let result = (|| -> anyhow::Result<()> {
         for _ in 0..times {

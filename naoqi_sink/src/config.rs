@@ -166,6 +166,7 @@ mod tests {
             "[sink]\nestimator = \"espeak\"\nspeed_cap = 0.3\n[sink.rate]\nsyllables_per_minute = 200.0\n",
             Path::new("g.toml"),
             "sink",
+            None,
         )
         .unwrap();
         assert_eq!(c.estimator, EstimatorKind::Espeak);
@@ -181,6 +182,7 @@ mod tests {
             "[sink]\nspeedcap = 0.3\n",
             Path::new("g.toml"),
             "sink",
+            None,
         )
         .unwrap_err()
         .to_string();

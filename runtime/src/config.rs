@@ -26,11 +26,21 @@ pub enum ConfigError {
     },
 }
 
-/// Every role that has a config section.
-pub const SECTIONS: [&str; 10] = [
-    "skeleton", "camera", "hands", "retarget", "generate", "sink", "train", "dataset", "eval",
-    "bench",
-];
+/// The sections this process's binary knows, installed once at start from its role
+/// registry ([`crate::launch::Registry::install_config_sections`]). The runtime lists no
+/// role itself.
+static KNOWN_SECTIONS: std::sync::OnceLock<Vec<&'static str>> = std::sync::OnceLock::new();
+
+/// Sets the sections a config file may hold (the first call wins).
+pub fn set_known_sections(sections: Vec<&'static str>) {
+    let _ = KNOWN_SECTIONS.set(sections);
+}
+
+/// The sections installed, if any; without them (a library used on its own) any section
+/// is accepted and only the role's own is read.
+pub fn known_sections() -> Option<&'static [&'static str]> {
+    KNOWN_SECTIONS.get().map(Vec::as_slice)
+}
 
 /// Loads section `section` of `path` into `T`; with no file, `T::default()`. The file
 /// may hold other roles' sections (one file for a whole graph), but no unknown ones.
@@ -45,25 +55,29 @@ pub fn load_section<T: DeserializeOwned + Default>(
         path: path.to_path_buf(),
         source,
     })?;
-    parse_section(&text, path, section)
+    parse_section(&text, path, section, known_sections())
 }
 
-/// [`load_section`] over text already read (`path` is only for messages).
+/// [`load_section`] over text already read (`path` is only for messages), with the
+/// sections a file may hold (`None`: any).
 pub fn parse_section<T: DeserializeOwned + Default>(
     text: &str,
     path: &Path,
     section: &str,
+    known: Option<&[&str]>,
 ) -> Result<T, ConfigError> {
     let mut table: toml::Table = toml::from_str(text).map_err(|e| ConfigError::Parse {
         path: path.to_path_buf(),
         message: one_line(&e.to_string()),
     })?;
-    if let Some(unknown) = table.keys().find(|k| !SECTIONS.contains(&k.as_str())) {
-        return Err(ConfigError::UnknownSection {
-            path: path.to_path_buf(),
-            section: unknown.clone(),
-            known: SECTIONS.join(", "),
-        });
+    if let Some(known) = known {
+        if let Some(unknown) = table.keys().find(|k| !known.contains(&k.as_str())) {
+            return Err(ConfigError::UnknownSection {
+                path: path.to_path_buf(),
+                section: unknown.clone(),
+                known: known.join(", "),
+            });
+        }
     }
     match table.remove(section) {
         None => Ok(T::default()),
@@ -77,7 +91,7 @@ pub fn parse_section<T: DeserializeOwned + Default>(
 }
 
 /// toml's messages span lines (with a snippet of the file); keep the essential line.
-pub(crate) fn one_line(message: &str) -> String {
+pub fn one_line(message: &str) -> String {
     message
         .lines()
         .map(str::trim)
@@ -101,7 +115,12 @@ mod tests {
     }
 
     fn parse(text: &str) -> Result<Retarget, ConfigError> {
-        parse_section(text, Path::new("graph.toml"), "retarget")
+        parse_section(
+            text,
+            Path::new("graph.toml"),
+            "retarget",
+            Some(&["retarget", "sink"]),
+        )
     }
 
     #[test]
