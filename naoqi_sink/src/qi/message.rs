@@ -11,8 +11,22 @@ pub const MAGIC: [u8; 4] = [0x42, 0xde, 0xad, 0x42];
 pub const VERSION: u16 = 0;
 /// Payload is a dynamic value (`m`) instead of the method's return type.
 pub const FLAG_DYNAMIC_PAYLOAD: u8 = 1;
-/// A payload larger than this is refused (a corrupt size would otherwise allocate GBs).
-pub const MAX_PAYLOAD: u32 = 64 << 20;
+/// A payload larger than this is refused before any of it is read, and the connection
+/// dropped: the header's `size` is a `u32`, and a corrupt or hostile one would otherwise
+/// ask for up to 4 GiB.
+///
+/// libqi bounds it too (`QI_MAX_MESSAGE_PAYLOAD`, 50,000,000 bytes by default in libqi
+/// 2.x's `tcpmessagesocket.hpp`, `getMaxPayloadFromEnv`). This client reads only
+/// `authenticate`, `service` and `metaObject` replies and the small replies of ALMotion,
+/// ALTextToSpeech and ALAutonomousLife; the largest of those, ALMotion's `metaObject`
+/// (a few hundred methods with their documentation), is well under 1 MiB. 8 MiB leaves
+/// that room many times over; a client that fetched camera images (ALVideoDevice, 14.7 MB
+/// at 2560×1920) would need more.
+pub const MAX_PAYLOAD: u32 = 8 << 20;
+
+/// How much of a payload is read (and allocated) at a time: a header that announces
+/// 8 MiB and sends 10 bytes costs 64 KiB, not 8 MiB.
+const READ_CHUNK: usize = 64 << 10;
 
 /// Service 0: the server itself (authentication).
 pub const SERVICE_SERVER: u32 = 0;
@@ -89,7 +103,13 @@ pub enum FrameError {
     BadVersion(u16),
     #[error("unknown message type {0}")]
     BadType(u8),
-    #[error("payload of {0} bytes is too large")]
+    #[error("frame of {0} bytes is shorter than a header")]
+    ShortHeader(usize),
+    #[error("frame has {got} payload bytes, its header says {size}")]
+    WrongSize { size: u32, got: usize },
+    #[error(
+        "payload of {0} bytes is larger than the {MAX_PAYLOAD} bytes a qi message may have here"
+    )]
     TooLarge(u32),
 }
 
@@ -159,27 +179,49 @@ impl Message {
 
     /// Parses one whole frame (header and exactly its payload).
     pub fn decode(frame: &[u8]) -> Result<Message, FrameError> {
-        let mut h = [0u8; HEADER_LEN];
-        let n = frame.len().min(HEADER_LEN);
-        h[..n].copy_from_slice(&frame[..n]);
-        let header = Message::decode_header(&h)?;
+        let (h, payload) = frame
+            .split_first_chunk::<HEADER_LEN>()
+            .ok_or(FrameError::ShortHeader(frame.len()))?;
+        let header = Message::decode_header(h)?;
+        if payload.len() != header.size as usize {
+            return Err(FrameError::WrongSize {
+                size: header.size,
+                got: payload.len(),
+            });
+        }
         Ok(Message {
             kind: header.kind,
             flags: header.flags,
             address: header.address,
-            payload: frame[HEADER_LEN.min(frame.len())..].to_vec(),
+            payload: payload.to_vec(),
         })
     }
 }
 
-/// Reads one message from a byte stream.
+/// Reads one message from a byte stream. The payload buffer grows with the bytes that
+/// arrive (at most [`READ_CHUNK`] ahead of them), never to the announced size at once.
 pub fn read_message(r: &mut impl std::io::Read) -> std::io::Result<Message> {
     let mut h = [0u8; HEADER_LEN];
     r.read_exact(&mut h)?;
     let header = Message::decode_header(&h)
         .map_err(|e| std::io::Error::new(std::io::ErrorKind::InvalidData, e))?;
-    let mut payload = vec![0u8; header.size as usize];
-    r.read_exact(&mut payload)?;
+    let size = header.size as usize;
+    let mut payload = Vec::new();
+    while payload.len() < size {
+        let start = payload.len();
+        let chunk = (size - start).min(READ_CHUNK);
+        payload.resize(start + chunk, 0);
+        if let Err(e) = r.read_exact(&mut payload[start..]) {
+            return Err(if e.kind() == std::io::ErrorKind::UnexpectedEof {
+                std::io::Error::new(
+                    e.kind(),
+                    format!("message ends before its {size} payload bytes"),
+                )
+            } else {
+                e
+            });
+        }
+    }
     Ok(Message {
         kind: header.kind,
         flags: header.flags,
@@ -232,5 +274,75 @@ mod tests {
             Message::decode_header(&h),
             Err(FrameError::TooLarge(_))
         ));
+        h[8..12].copy_from_slice(&(MAX_PAYLOAD + 1).to_le_bytes());
+        assert_eq!(
+            Message::decode_header(&h),
+            Err(FrameError::TooLarge(MAX_PAYLOAD + 1))
+        );
+    }
+
+    fn frame_with_payload(n: usize) -> Vec<u8> {
+        let address = Address {
+            id: 2,
+            service: 0,
+            object: 0,
+            action: 8,
+        };
+        Message::new(MessageKind::Reply, address, vec![7; n]).encode()
+    }
+
+    #[test]
+    fn truncated_and_overlong_frames_are_errors() {
+        let whole = frame_with_payload(10);
+        for cut in 0..whole.len() {
+            let e = Message::decode(&whole[..cut]).unwrap_err();
+            if cut < HEADER_LEN {
+                assert_eq!(e, FrameError::ShortHeader(cut));
+            } else {
+                assert_eq!(
+                    e,
+                    FrameError::WrongSize {
+                        size: 10,
+                        got: cut - HEADER_LEN
+                    }
+                );
+            }
+            let e = read_message(&mut &whole[..cut]).unwrap_err();
+            assert_eq!(e.kind(), std::io::ErrorKind::UnexpectedEof, "{cut}");
+        }
+        let mut longer = whole.clone();
+        longer.push(0);
+        assert!(matches!(
+            Message::decode(&longer),
+            Err(FrameError::WrongSize { .. })
+        ));
+        assert_eq!(read_message(&mut &whole[..]).unwrap().payload, vec![7; 10]);
+    }
+
+    /// A stream that announces `size` payload bytes and then ends, counting what the
+    /// reader asked for: the buffer must follow what arrives, not what is announced.
+    #[test]
+    fn an_announced_size_is_not_allocated_before_it_arrives() {
+        let mut frame = frame_with_payload(0);
+        frame[8..12].copy_from_slice(&MAX_PAYLOAD.to_le_bytes());
+        frame.extend_from_slice(&[1, 2, 3]);
+        struct Counting<'a> {
+            bytes: &'a [u8],
+            largest_request: usize,
+        }
+        impl std::io::Read for Counting<'_> {
+            fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+                self.largest_request = self.largest_request.max(buf.len());
+                self.bytes.read(buf)
+            }
+        }
+        let mut r = Counting {
+            bytes: &frame,
+            largest_request: 0,
+        };
+        let e = read_message(&mut r).unwrap_err();
+        assert_eq!(e.kind(), std::io::ErrorKind::UnexpectedEof);
+        assert!(e.to_string().contains("8388608 payload bytes"), "{e}");
+        assert!(r.largest_request <= READ_CHUNK, "{}", r.largest_request);
     }
 }

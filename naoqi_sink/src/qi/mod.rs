@@ -6,6 +6,8 @@
 //! [`tls`] (rustls client for `tcps://`), [`session`] (a connection with a reader thread,
 //! the ServiceDirectory lookup, `metaObject` and method calls).
 pub mod auth;
+#[doc(hidden)]
+pub mod hostile;
 pub mod message;
 pub mod session;
 pub mod signature;
@@ -17,3 +19,12 @@ pub use message::{Message, MessageKind};
 pub use session::{Endpoint, PendingCall, QiError, ServiceProxy, Session};
 pub use signature::Signature;
 pub use value::Value;
+
+/// `text` cut to its first `max_chars` characters (with how long it was), for messages
+/// that quote what a peer sent: a hostile peer's string can be megabytes long.
+pub(crate) fn shortened(text: &str, max_chars: usize) -> String {
+    match text.char_indices().nth(max_chars) {
+        Some((cut, _)) => format!("{}... ({} bytes)", &text[..cut], text.len()),
+        None => text.to_string(),
+    }
+}

@@ -204,7 +204,11 @@ pub fn call_message(id: u32, service: u32, object: u32, action: u32, payload: Ve
     )
 }
 
-/// The value a reply or error message carries; an Error becomes `Err(reason)`.
+/// How much of a peer's error message is kept.
+const REASON_CHARS: usize = 300;
+
+/// The value a reply or error message carries; an Error becomes `Err(reason)` (its text
+/// cut to [`REASON_CHARS`] characters).
 pub fn reply_value(
     message: &Message,
     returns: &Signature,
@@ -221,10 +225,15 @@ pub fn reply_value(
         }
         MessageKind::Error => {
             let v = value::decode_all(&dynamic, &message.payload)?;
-            Ok(Err(v
-                .as_str()
-                .map(str::to_string)
-                .unwrap_or_else(|| format!("{v:?}"))))
+            Ok(Err(v.as_str().map_or_else(
+                || {
+                    format!(
+                        "an error value of signature {}",
+                        super::signature::quoted(&v.undynamic().signature().to_string())
+                    )
+                },
+                |reason| super::shortened(reason, REASON_CHARS),
+            )))
         }
         MessageKind::Canceled => Ok(Err("canceled".into())),
         other => Ok(Err(format!("unexpected {other:?} message in reply"))),
@@ -594,7 +603,10 @@ fn read_loop(mut reader: Box<dyn Read + Send>, shared: &Shared) {
                 _ => {}
             },
             Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => {
-                break "the peer closed the connection".to_string()
+                break match e.get_ref() {
+                    Some(detail) => format!("the peer closed the connection ({detail})"),
+                    None => "the peer closed the connection".to_string(),
+                };
             }
             Err(e) => break e.to_string(),
         }
@@ -859,7 +871,10 @@ impl Session {
             Ok(v) => ServiceInfo::from_value(&v).ok_or_else(|| QiError::Codec {
                 what: format!("ServiceInfo of {name}"),
                 source: CodecError::Mismatch {
-                    value: format!("{v:?}"),
+                    value: format!(
+                        "a value of signature {}",
+                        super::signature::quoted(&v.signature().to_string())
+                    ),
                     signature: m.returns.to_string(),
                 },
             })?,

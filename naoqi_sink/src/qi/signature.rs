@@ -5,6 +5,25 @@
 
 use std::fmt;
 
+/// How deeply containers (`[`, `{`, `(`, `+`, `#`, `~`) may nest in a signature, and how
+/// deeply values may nest in a payload (dynamics included, see [`super::value`]).
+///
+/// libqi itself has no such bound: its `src/type/signature.cpp` parses with mutually
+/// recursive `findNext` / `parseChildren` and `_find_end` scans, one stack frame per level,
+/// so a 100,000-level signature overflows its stack as it overflowed ours. NAOqi's own
+/// types nest five levels at most (`MetaObject`: a tuple of maps of tuples of lists of
+/// tuples); 32 leaves room for any struct a service defines and keeps the recursion a few
+/// kilobytes of stack.
+pub const MAX_DEPTH: usize = 32;
+
+/// The longest signature parsed. NAOqi's longest, `MetaObject`'s, is 437 bytes; the cap
+/// keeps the tree a hostile dynamic value's signature would build (about 50 bytes a
+/// character) to a few MB before anything else checks it.
+pub const MAX_LEN: usize = 64 << 10;
+
+/// How much of a bad signature an error quotes: a hostile one can be megabytes long.
+const QUOTED_CHARS: usize = 64;
+
 /// One qi type.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum Signature {
@@ -60,6 +79,7 @@ pub enum Signature {
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 #[error("bad qi signature {signature:?} at byte {at}: {reason}")]
 pub struct SignatureError {
+    /// The signature, cut to its first characters (with `...`) when long.
     pub signature: String,
     pub at: usize,
     pub reason: &'static str,
@@ -69,8 +89,11 @@ impl Signature {
     /// Parses one complete signature.
     pub fn parse(text: &str) -> Result<Signature, SignatureError> {
         let bytes = text.as_bytes();
+        if bytes.len() > MAX_LEN {
+            return Err(err(text, MAX_LEN, "longer than 65536 bytes"));
+        }
         let mut at = 0;
-        let sig = parse_one(text, bytes, &mut at)?;
+        let sig = parse_one(text, bytes, &mut at, 0)?;
         if at != bytes.len() {
             return Err(err(text, at, "trailing characters"));
         }
@@ -103,20 +126,61 @@ impl Signature {
             other => other.clone(),
         }
     }
+
+    /// How deeply containers nest in this type (a simple type is 0, `[f]` is 1).
+    pub fn depth(&self) -> usize {
+        match self {
+            Signature::List(e)
+            | Signature::Optional(e)
+            | Signature::VarArgs(e)
+            | Signature::KwArgs(e) => 1 + e.depth(),
+            Signature::Map(k, v) => 1 + k.depth().max(v.depth()),
+            Signature::Tuple(e, _) => 1 + e.iter().map(Signature::depth).max().unwrap_or(0),
+            _ => 0,
+        }
+    }
+
+    /// How many nodes the parsed tree has (`{sm}` has 3): what a copy of it costs.
+    pub fn nodes(&self) -> usize {
+        match self {
+            Signature::List(e)
+            | Signature::Optional(e)
+            | Signature::VarArgs(e)
+            | Signature::KwArgs(e) => 1 + e.nodes(),
+            Signature::Map(k, v) => 1 + k.nodes() + v.nodes(),
+            Signature::Tuple(e, _) => 1 + e.iter().map(Signature::nodes).sum::<usize>(),
+            _ => 1,
+        }
+    }
+}
+
+/// `text` cut to its first [`QUOTED_CHARS`] characters, for messages.
+pub(crate) fn quoted(text: &str) -> String {
+    super::shortened(text, QUOTED_CHARS)
 }
 
 fn err(text: &str, at: usize, reason: &'static str) -> SignatureError {
     SignatureError {
-        signature: text.to_string(),
+        signature: quoted(text),
         at,
         reason,
     }
 }
 
-fn parse_one(text: &str, bytes: &[u8], at: &mut usize) -> Result<Signature, SignatureError> {
+/// Parses the type at `*at`, `depth` containers deep.
+fn parse_one(
+    text: &str,
+    bytes: &[u8],
+    at: &mut usize,
+    depth: usize,
+) -> Result<Signature, SignatureError> {
     let Some(&c) = bytes.get(*at) else {
         return Err(err(text, *at, "unexpected end"));
     };
+    if matches!(c, b'[' | b'{' | b'(' | b'+' | b'#' | b'~') && depth >= MAX_DEPTH {
+        return Err(err(text, *at, "nested more than 32 levels deep"));
+    }
+    let inner = depth + 1;
     *at += 1;
     let simple = match c {
         b'v' => Some(Signature::Void),
@@ -143,13 +207,13 @@ fn parse_one(text: &str, bytes: &[u8], at: &mut usize) -> Result<Signature, Sign
     }
     match c {
         b'[' => {
-            let element = parse_one(text, bytes, at)?;
+            let element = parse_one(text, bytes, at, inner)?;
             expect(text, bytes, at, b']')?;
             Ok(Signature::List(Box::new(element)))
         }
         b'{' => {
-            let key = parse_one(text, bytes, at)?;
-            let value = parse_one(text, bytes, at)?;
+            let key = parse_one(text, bytes, at, inner)?;
+            let value = parse_one(text, bytes, at, inner)?;
             expect(text, bytes, at, b'}')?;
             Ok(Signature::Map(Box::new(key), Box::new(value)))
         }
@@ -159,7 +223,7 @@ fn parse_one(text: &str, bytes: &[u8], at: &mut usize) -> Result<Signature, Sign
                 if *at >= bytes.len() {
                     return Err(err(text, *at, "unclosed tuple"));
                 }
-                elements.push(parse_one(text, bytes, at)?);
+                elements.push(parse_one(text, bytes, at, inner)?);
             }
             *at += 1;
             let annotation = if bytes.get(*at) == Some(&b'<') {
@@ -187,9 +251,15 @@ fn parse_one(text: &str, bytes: &[u8], at: &mut usize) -> Result<Signature, Sign
             };
             Ok(Signature::Tuple(elements, annotation))
         }
-        b'+' => Ok(Signature::Optional(Box::new(parse_one(text, bytes, at)?))),
-        b'#' => Ok(Signature::VarArgs(Box::new(parse_one(text, bytes, at)?))),
-        b'~' => Ok(Signature::KwArgs(Box::new(parse_one(text, bytes, at)?))),
+        b'+' => Ok(Signature::Optional(Box::new(parse_one(
+            text, bytes, at, inner,
+        )?))),
+        b'#' => Ok(Signature::VarArgs(Box::new(parse_one(
+            text, bytes, at, inner,
+        )?))),
+        b'~' => Ok(Signature::KwArgs(Box::new(parse_one(
+            text, bytes, at, inner,
+        )?))),
         _ => Err(err(text, *at - 1, "unknown type character")),
     }
 }
@@ -282,6 +352,30 @@ mod tests {
         assert!(Signature::parse("ss").is_err());
         assert!(Signature::parse("(s)<x").is_err());
         assert!(Signature::parse("").is_err());
+    }
+
+    #[test]
+    fn nesting_is_bounded_not_a_stack_overflow() {
+        let nested = |open: &str, close: &str, levels: usize| {
+            format!("{}f{}", open.repeat(levels), close.repeat(levels))
+        };
+        let ok = Signature::parse(&nested("[", "]", MAX_DEPTH)).unwrap();
+        assert_eq!(ok.depth(), MAX_DEPTH);
+        for (open, close) in [("[", "]"), ("(", ")"), ("+", ""), ("#", ""), ("{s", "}")] {
+            let e = Signature::parse(&nested(open, close, MAX_DEPTH + 1)).unwrap_err();
+            assert_eq!(e.at, MAX_DEPTH * open.len(), "{open}");
+            // 100,000 levels (what a hostile robot sent) is an error, quoted short.
+            let e = Signature::parse(&nested(open, close, 100_000)).unwrap_err();
+            assert!(e.to_string().len() < 200, "{e}");
+        }
+    }
+
+    #[test]
+    fn depth_and_nodes_of_naoqi_types() {
+        let meta = Signature::parse(crate::qi::session::METAOBJECT_SIGNATURE).unwrap();
+        assert_eq!(meta.depth(), 5);
+        assert_eq!(Signature::parse("{sm}").unwrap().nodes(), 3);
+        assert_eq!(Signature::parse("f").unwrap().depth(), 0);
     }
 
     #[test]

@@ -9,7 +9,7 @@
 //! method's parameter is `m` or `[f]` and the caller has a list of doubles), so callers
 //! write natural values and the method's signature from `metaObject` decides the bytes.
 
-use super::signature::Signature;
+use super::signature::{Signature, MAX_DEPTH};
 
 /// A decoded or to-be-encoded qi value.
 #[derive(Debug, Clone, PartialEq)]
@@ -54,6 +54,23 @@ pub enum CodecError {
     Mismatch { value: String, signature: String },
     #[error("type {0} is not supported by this client")]
     Unsupported(String),
+    #[error("values nested more than {0} levels deep")]
+    TooDeep(usize),
+    #[error("a {what} of {count} elements needs at least {needed} bytes, only {left} are left")]
+    CountTooLarge {
+        what: &'static str,
+        count: usize,
+        needed: usize,
+        left: usize,
+    },
+    #[error(
+        "{what} would take {bytes} bytes of memory, more than the {limit} a payload may decode to"
+    )]
+    TooBig {
+        what: String,
+        bytes: usize,
+        limit: usize,
+    },
     #[error(transparent)]
     Signature(#[from] super::signature::SignatureError),
 }
@@ -337,6 +354,14 @@ pub fn encode_to_vec(signature: &Signature, value: &Value) -> Result<Vec<u8>, Co
     Ok(out)
 }
 
+/// How much memory the value decoded from one payload may take (its nodes, strings and
+/// the signatures it keeps), whatever the payload says. A hostile peer's 40-byte payload
+/// can declare a list of 2^32 empty tuples, and one byte per `None` can ask for a copy of
+/// a long signature each: counting what decoding builds, not only the bytes it reads,
+/// bounds both. The largest reply this client decodes, a robot's `ALMotion.metaObject`,
+/// takes a few MB at most.
+pub const MAX_DECODED_BYTES: usize = 64 << 20;
+
 /// Decodes a whole payload: exactly one value of `signature`, nothing left over.
 pub fn decode_all(signature: &Signature, payload: &[u8]) -> Result<Value, CodecError> {
     let mut rest = payload;
@@ -347,115 +372,237 @@ pub fn decode_all(signature: &Signature, payload: &[u8]) -> Result<Value, CodecE
     Ok(v)
 }
 
-fn take<'a>(
-    input: &mut &'a [u8],
-    n: usize,
-    what: &dyn Fn() -> String,
-) -> Result<&'a [u8], CodecError> {
-    if input.len() < n {
-        return Err(CodecError::Truncated {
-            what: what(),
-            needed: n - input.len(),
-        });
-    }
-    let (head, tail) = input.split_at(n);
-    *input = tail;
-    Ok(head)
-}
-
-fn take_array<const N: usize>(
-    input: &mut &[u8],
-    signature: &Signature,
-) -> Result<[u8; N], CodecError> {
-    let bytes = take(input, N, &|| signature.to_string())?;
-    let mut a = [0u8; N];
-    a.copy_from_slice(bytes);
-    Ok(a)
-}
-
-fn take_u32(input: &mut &[u8], what: &str) -> Result<u32, CodecError> {
-    let bytes = take(input, 4, &|| what.to_string())?;
-    Ok(u32::from_le_bytes([bytes[0], bytes[1], bytes[2], bytes[3]]))
-}
-
-fn take_string(input: &mut &[u8]) -> Result<String, CodecError> {
-    let len = take_u32(input, "a string length")? as usize;
-    let bytes = take(input, len, &|| "a string".to_string())?;
-    String::from_utf8(bytes.to_vec()).map_err(|_| CodecError::NotUtf8)
-}
-
-/// Decodes one value of `signature` from the front of `input`.
+/// Decodes one value of `signature` from the front of `input`, with at most
+/// [`MAX_DECODED_BYTES`] of memory and [`MAX_DEPTH`] levels of nesting.
 pub fn decode(signature: &Signature, input: &mut &[u8]) -> Result<Value, CodecError> {
-    Ok(match signature {
-        Signature::Void => Value::Void,
-        Signature::Bool => match take_array::<1>(input, signature)?[0] {
-            0 => Value::Bool(false),
-            1 => Value::Bool(true),
-            b => return Err(CodecError::BadBool(b)),
-        },
-        Signature::Int8 => Value::Int8(i8::from_le_bytes(take_array(input, signature)?)),
-        Signature::UInt8 => Value::UInt8(u8::from_le_bytes(take_array(input, signature)?)),
-        Signature::Int16 => Value::Int16(i16::from_le_bytes(take_array(input, signature)?)),
-        Signature::UInt16 => Value::UInt16(u16::from_le_bytes(take_array(input, signature)?)),
-        Signature::Int32 => Value::Int32(i32::from_le_bytes(take_array(input, signature)?)),
-        Signature::UInt32 => Value::UInt32(u32::from_le_bytes(take_array(input, signature)?)),
-        Signature::Int64 => Value::Int64(i64::from_le_bytes(take_array(input, signature)?)),
-        Signature::UInt64 => Value::UInt64(u64::from_le_bytes(take_array(input, signature)?)),
-        Signature::Float => Value::Float(f32::from_le_bytes(take_array(input, signature)?)),
-        Signature::Double => Value::Double(f64::from_le_bytes(take_array(input, signature)?)),
-        // libqi strings are byte strings: one that is not UTF-8 (a ServiceInfo's
-        // objectUid is 20 raw bytes) is kept as bytes and re-encodes as it came.
-        Signature::String => {
-            let len = take_u32(input, "a string length")? as usize;
-            let bytes = take(input, len, &|| "a string".to_string())?;
-            match std::str::from_utf8(bytes) {
-                Ok(s) => Value::String(s.to_string()),
-                Err(_) => Value::Raw(bytes.to_vec()),
+    let mut decoder = Decoder {
+        input,
+        budget: MAX_DECODED_BYTES,
+    };
+    decoder.charge(std::mem::size_of::<Value>(), || "the value".into())?;
+    let v = decoder.value(signature, 0)?;
+    *input = decoder.input;
+    Ok(v)
+}
+
+/// The fewest bytes a value of `signature` takes on the wire: what a declared element
+/// count is checked against before anything is allocated. Void and empty tuples take
+/// none, which the memory budget then bounds.
+pub fn min_encoded_len(signature: &Signature) -> usize {
+    match signature {
+        Signature::Void | Signature::Object | Signature::Unknown | Signature::KwArgs(_) => 0,
+        Signature::Bool | Signature::Int8 | Signature::UInt8 | Signature::Optional(_) => 1,
+        Signature::Int16 | Signature::UInt16 => 2,
+        Signature::Int32 | Signature::UInt32 | Signature::Float => 4,
+        Signature::Int64 | Signature::UInt64 | Signature::Double => 8,
+        Signature::String
+        | Signature::Raw
+        | Signature::Dynamic
+        | Signature::List(_)
+        | Signature::VarArgs(_)
+        | Signature::Map(..) => 4,
+        Signature::Tuple(elements, _) => elements
+            .iter()
+            .map(min_encoded_len)
+            .fold(0, usize::saturating_add),
+    }
+}
+
+/// The bytes still to decode and the memory the result may still take.
+struct Decoder<'a> {
+    input: &'a [u8],
+    budget: usize,
+}
+
+const VALUE_BYTES: usize = std::mem::size_of::<Value>();
+const SIGNATURE_BYTES: usize = std::mem::size_of::<Signature>();
+
+impl<'a> Decoder<'a> {
+    /// Takes `bytes` of memory from the budget for `what`, or refuses.
+    fn charge(&mut self, bytes: usize, what: impl FnOnce() -> String) -> Result<(), CodecError> {
+        match self.budget.checked_sub(bytes) {
+            Some(left) => {
+                self.budget = left;
+                Ok(())
             }
+            None => Err(CodecError::TooBig {
+                what: what(),
+                bytes,
+                limit: MAX_DECODED_BYTES,
+            }),
         }
-        Signature::Raw => {
-            let len = take_u32(input, "a raw length")? as usize;
-            Value::Raw(take(input, len, &|| "raw bytes".to_string())?.to_vec())
+    }
+
+    /// Charges a copy of `signature` (what a decoded list, map or optional keeps).
+    fn charge_signature(&mut self, signature: &Signature) -> Result<(), CodecError> {
+        self.charge(signature.nodes().saturating_mul(SIGNATURE_BYTES), || {
+            format!(
+                "a copy of signature {}",
+                super::signature::quoted(&signature.to_string())
+            )
+        })
+    }
+
+    /// Checks that `count` elements of `element` can be in what is left, then charges
+    /// their nodes: before the vector for them is allocated.
+    fn charge_elements(
+        &mut self,
+        what: &'static str,
+        count: usize,
+        element_min_len: usize,
+        element_nodes: usize,
+    ) -> Result<(), CodecError> {
+        let needed = count.saturating_mul(element_min_len);
+        if needed > self.input.len() {
+            return Err(CodecError::CountTooLarge {
+                what,
+                count,
+                needed,
+                left: self.input.len(),
+            });
         }
-        Signature::Dynamic => {
-            let inner = Signature::parse(&take_string(input)?)?;
-            Value::Dynamic(Box::new(decode(&inner, input)?))
+        self.charge(count.saturating_mul(element_nodes * VALUE_BYTES), || {
+            format!("a {what} of {count} elements")
+        })
+    }
+
+    fn take(&mut self, n: usize, what: &dyn Fn() -> String) -> Result<&'a [u8], CodecError> {
+        if self.input.len() < n {
+            return Err(CodecError::Truncated {
+                what: what(),
+                needed: n - self.input.len(),
+            });
         }
-        Signature::List(element) | Signature::VarArgs(element) => {
-            let count = take_u32(input, "a list length")? as usize;
-            // Each element takes at least one byte unless it is void: bound the
-            // allocation by what is there.
-            let mut items = Vec::with_capacity(count.min(input.len()));
-            for _ in 0..count {
-                items.push(decode(element, input)?);
+        let (head, tail) = self.input.split_at(n);
+        self.input = tail;
+        Ok(head)
+    }
+
+    fn array<const N: usize>(&mut self, signature: &Signature) -> Result<[u8; N], CodecError> {
+        let bytes = self.take(N, &|| signature.to_string())?;
+        let mut a = [0u8; N];
+        a.copy_from_slice(bytes);
+        Ok(a)
+    }
+
+    fn u32(&mut self, what: &str) -> Result<u32, CodecError> {
+        let b = self.take(4, &|| what.to_string())?;
+        Ok(u32::from_le_bytes([b[0], b[1], b[2], b[3]]))
+    }
+
+    /// A `u32` length, then that many bytes (checked against what is left first).
+    fn bytes(&mut self, what: &'static str) -> Result<&'a [u8], CodecError> {
+        let len = self.u32(what)? as usize;
+        self.take(len, &|| what.to_string())
+    }
+
+    fn value(&mut self, signature: &Signature, depth: usize) -> Result<Value, CodecError> {
+        let container = matches!(
+            signature,
+            Signature::List(_)
+                | Signature::VarArgs(_)
+                | Signature::Map(..)
+                | Signature::Tuple(..)
+                | Signature::Optional(_)
+                | Signature::Dynamic
+        );
+        if container && depth >= MAX_DEPTH {
+            return Err(CodecError::TooDeep(MAX_DEPTH));
+        }
+        let inner = depth + 1;
+        Ok(match signature {
+            Signature::Void => Value::Void,
+            Signature::Bool => match self.array::<1>(signature)?[0] {
+                0 => Value::Bool(false),
+                1 => Value::Bool(true),
+                b => return Err(CodecError::BadBool(b)),
+            },
+            Signature::Int8 => Value::Int8(i8::from_le_bytes(self.array(signature)?)),
+            Signature::UInt8 => Value::UInt8(u8::from_le_bytes(self.array(signature)?)),
+            Signature::Int16 => Value::Int16(i16::from_le_bytes(self.array(signature)?)),
+            Signature::UInt16 => Value::UInt16(u16::from_le_bytes(self.array(signature)?)),
+            Signature::Int32 => Value::Int32(i32::from_le_bytes(self.array(signature)?)),
+            Signature::UInt32 => Value::UInt32(u32::from_le_bytes(self.array(signature)?)),
+            Signature::Int64 => Value::Int64(i64::from_le_bytes(self.array(signature)?)),
+            Signature::UInt64 => Value::UInt64(u64::from_le_bytes(self.array(signature)?)),
+            Signature::Float => Value::Float(f32::from_le_bytes(self.array(signature)?)),
+            Signature::Double => Value::Double(f64::from_le_bytes(self.array(signature)?)),
+            // libqi strings are byte strings: one that is not UTF-8 (a ServiceInfo's
+            // objectUid is 20 raw bytes) is kept as bytes and re-encodes as it came.
+            Signature::String => {
+                let bytes = self.bytes("a string")?;
+                self.charge(bytes.len(), || "a string".into())?;
+                match std::str::from_utf8(bytes) {
+                    Ok(s) => Value::String(s.to_string()),
+                    Err(_) => Value::Raw(bytes.to_vec()),
+                }
             }
-            Value::List((**element).clone(), items)
-        }
-        Signature::Map(key, val) => {
-            let count = take_u32(input, "a map length")? as usize;
-            let mut entries = Vec::with_capacity(count.min(input.len()));
-            for _ in 0..count {
-                let k = decode(key, input)?;
-                let v = decode(val, input)?;
-                entries.push((k, v));
+            Signature::Raw => {
+                let bytes = self.bytes("raw bytes")?;
+                self.charge(bytes.len(), || "raw bytes".into())?;
+                Value::Raw(bytes.to_vec())
             }
-            Value::Map((**key).clone(), (**val).clone(), entries)
-        }
-        Signature::Tuple(elements, annotation) => Value::Tuple(
-            elements
-                .iter()
-                .map(|e| decode(e, input))
-                .collect::<Result<_, _>>()?,
-            annotation.clone(),
-        ),
-        Signature::Optional(element) => match take_array::<1>(input, signature)?[0] {
-            0 => Value::Optional((**element).clone(), None),
-            _ => Value::Optional((**element).clone(), Some(Box::new(decode(element, input)?))),
-        },
-        Signature::Object | Signature::Unknown | Signature::KwArgs(_) => {
-            return Err(CodecError::Unsupported(signature.to_string()))
-        }
-    })
+            Signature::Dynamic => {
+                let text = self.bytes("a dynamic value's signature")?;
+                let text = std::str::from_utf8(text).map_err(|_| CodecError::NotUtf8)?;
+                let inner_signature = Signature::parse(text)?;
+                // The parsed tree lives while the value is decoded: it counts too.
+                self.charge_signature(&inner_signature)?;
+                self.charge(VALUE_BYTES, || "a dynamic value".into())?;
+                Value::Dynamic(Box::new(self.value(&inner_signature, inner)?))
+            }
+            Signature::List(element) | Signature::VarArgs(element) => {
+                let count = self.u32("a list length")? as usize;
+                self.charge_elements("list", count, min_encoded_len(element), 1)?;
+                self.charge_signature(element)?;
+                let mut items = Vec::with_capacity(count);
+                for _ in 0..count {
+                    items.push(self.value(element, inner)?);
+                }
+                Value::List((**element).clone(), items)
+            }
+            Signature::Map(key, val) => {
+                let count = self.u32("a map length")? as usize;
+                let entry_len = min_encoded_len(key).saturating_add(min_encoded_len(val));
+                self.charge_elements("map", count, entry_len, 2)?;
+                self.charge_signature(key)?;
+                self.charge_signature(val)?;
+                let mut entries = Vec::with_capacity(count);
+                for _ in 0..count {
+                    let k = self.value(key, inner)?;
+                    let v = self.value(val, inner)?;
+                    entries.push((k, v));
+                }
+                Value::Map((**key).clone(), (**val).clone(), entries)
+            }
+            Signature::Tuple(elements, annotation) => {
+                self.charge_elements("tuple", elements.len(), 0, 1)?;
+                self.charge(annotation.as_ref().map_or(0, String::len), || {
+                    "a tuple annotation".into()
+                })?;
+                let mut fields = Vec::with_capacity(elements.len());
+                for e in elements {
+                    fields.push(self.value(e, inner)?);
+                }
+                Value::Tuple(fields, annotation.clone())
+            }
+            Signature::Optional(element) => {
+                let present = self.array::<1>(signature)?[0];
+                self.charge_signature(element)?;
+                match present {
+                    0 => Value::Optional((**element).clone(), None),
+                    _ => {
+                        self.charge(VALUE_BYTES, || "an optional value".into())?;
+                        let v = self.value(element, inner)?;
+                        Value::Optional((**element).clone(), Some(Box::new(v)))
+                    }
+                }
+            }
+            Signature::Object | Signature::Unknown | Signature::KwArgs(_) => {
+                return Err(CodecError::Unsupported(signature.to_string()))
+            }
+        })
+    }
 }
 
 #[cfg(test)]
@@ -533,6 +680,120 @@ mod tests {
         assert!(decode_all(&sig("m"), &[1, 0, 0, 0, b'q']).is_err());
         assert!(encode_to_vec(&sig("C"), &Value::Int32(300)).is_err());
         assert!(encode_to_vec(&sig("(ss)"), &Value::strings(&["a"])).is_err());
+    }
+
+    fn u32_le(n: u32) -> [u8; 4] {
+        n.to_le_bytes()
+    }
+
+    /// A dynamic value's bytes: its signature as a string, then `value`.
+    fn dynamic_bytes(signature: &str, value: &[u8]) -> Vec<u8> {
+        let mut out = u32_le(signature.len() as u32).to_vec();
+        out.extend_from_slice(signature.as_bytes());
+        out.extend_from_slice(value);
+        out
+    }
+
+    #[test]
+    fn a_deep_dynamic_signature_is_an_error_not_a_stack_overflow() {
+        for levels in [MAX_DEPTH + 1, 100_000] {
+            let signature = format!("{}f{}", "[".repeat(levels), "]".repeat(levels));
+            let e = decode_all(&sig("m"), &dynamic_bytes(&signature, &[0; 4])).unwrap_err();
+            assert!(matches!(e, CodecError::Signature(_)), "{e}");
+            assert!(e.to_string().len() < 200);
+        }
+    }
+
+    #[test]
+    fn dynamics_nested_in_dynamics_are_bounded_too() {
+        let nested = |levels: usize| {
+            let mut bytes = Vec::new();
+            for _ in 0..levels {
+                bytes.extend_from_slice(&dynamic_bytes("m", &[]));
+            }
+            bytes.extend_from_slice(&dynamic_bytes("I", &u32_le(3)));
+            bytes
+        };
+        // The outer `m` is level 0: MAX_DEPTH - 1 more still decode.
+        assert!(decode_all(&sig("m"), &nested(MAX_DEPTH - 1)).is_ok());
+        for levels in [MAX_DEPTH, 100_000] {
+            assert_eq!(
+                decode_all(&sig("m"), &nested(levels)),
+                Err(CodecError::TooDeep(MAX_DEPTH))
+            );
+        }
+    }
+
+    #[test]
+    fn values_nested_to_the_limit_decode() {
+        let signature = format!("{}f{}", "[".repeat(MAX_DEPTH), "]".repeat(MAX_DEPTH));
+        let mut bytes = Vec::new();
+        for _ in 0..MAX_DEPTH {
+            bytes.extend_from_slice(&u32_le(1));
+        }
+        bytes.extend_from_slice(&0.5f32.to_le_bytes());
+        let v = decode_all(&sig(&signature), &bytes).unwrap();
+        assert_eq!(v.signature().depth(), MAX_DEPTH);
+    }
+
+    /// A 40-byte frame's worth declaring 2^32 elements that take no bytes: refused at
+    /// once by what they would cost, neither allocated nor looped over.
+    #[test]
+    fn zero_size_elements_are_counted() {
+        for signature in ["[()]", "[v]", "[(())]", "{vv}", "[+v]"] {
+            for count in [u32::MAX, 1 << 31, 1 << 24] {
+                let bytes = dynamic_bytes(signature, &u32_le(count));
+                assert!(bytes.len() <= 14, "{signature}");
+                let e = decode_all(&sig("m"), &bytes).unwrap_err();
+                assert!(
+                    matches!(
+                        e,
+                        CodecError::TooBig { .. } | CodecError::CountTooLarge { .. }
+                    ),
+                    "{signature} {count}: {e}"
+                );
+            }
+        }
+        // A few voids are fine.
+        let v = decode_all(&sig("[v]"), &u32_le(3)).unwrap();
+        assert_eq!(v.as_slice().map(<[Value]>::len), Some(3));
+    }
+
+    #[test]
+    fn every_length_is_checked_against_the_bytes_left() {
+        let huge = u32_le(u32::MAX);
+        assert!(matches!(
+            decode_all(&sig("s"), &huge),
+            Err(CodecError::Truncated { .. })
+        ));
+        assert!(matches!(
+            decode_all(&sig("r"), &huge),
+            Err(CodecError::Truncated { .. })
+        ));
+        assert!(matches!(
+            decode_all(&sig("m"), &huge),
+            Err(CodecError::Truncated { .. })
+        ));
+        for s in ["[s]", "[I]", "{sm}", "[[f]]", "[(ii)]"] {
+            let e = decode_all(&sig(s), &huge).unwrap_err();
+            assert!(
+                matches!(e, CodecError::CountTooLarge { count, .. } if count == u32::MAX as usize),
+                "{s}: {e}"
+            );
+        }
+    }
+
+    /// One byte per `None`, each keeping a copy of a 10,000-field signature: the copies
+    /// are charged, so the decoded value cannot grow past the budget.
+    #[test]
+    fn signature_copies_are_charged() {
+        let count = 100_000u32;
+        let mut value = u32_le(count).to_vec();
+        value.resize(4 + count as usize, 0);
+        let signature = format!("[+({})]", "s".repeat(10_000));
+        let e = decode_all(&sig("m"), &dynamic_bytes(&signature, &value)).unwrap_err();
+        assert!(matches!(e, CodecError::TooBig { .. }), "{e}");
+        assert!(e.to_string().len() < 300, "{e}");
     }
 
     proptest::proptest! {
