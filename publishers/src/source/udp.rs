@@ -28,18 +28,23 @@
 //!   untracked; an empty object means no person in view.
 //! - `confidence` (optional): per joint, in [0, 1]; 1 when not given. 0 makes the joint
 //!   untracked.
-//! - `t` (optional): the sender's time stamp (s), kept as the message's `source_time`.
-//!   The capture time is when the datagram arrived.
+//! - `t` (optional): the sender's time stamp (s), kept as the message's `source_time`
+//!   (an `f32`). The capture time is when the datagram arrived.
 //! - `head_orientation` (optional): yaw, pitch, roll in radians, yaw positive turning to
 //!   the person's left.
 //!
 //! Unknown keys and unknown joint names are refused (a typo would otherwise silently
-//! untrack a joint). A refused datagram is logged and skipped; the source keeps
-//! listening.
+//! untrack a joint), and so is a datagram that cannot be a person seen by a sensor: a
+//! joint more than [`MAX_JOINT_DISTANCE_M`] from the sensor or not finite, a confidence
+//! outside [0, 1], a `t` that is not a finite `f32`, or more than [`MAX_DATAGRAM`]
+//! bytes (refused whole, never parsed cut short). A refused datagram is skipped and
+//! counted; the source keeps listening. Refusals are logged at most once a second
+//! ([`REFUSAL_LOG_INTERVAL`]), with how many there were since the last line, so a
+//! sender of garbage cannot fill the log.
 
 use std::collections::BTreeMap;
 use std::net::{SocketAddr, UdpSocket};
-use std::time::Duration;
+use std::time::{Duration, Instant};
 
 use gesticulate_runtime::msg::Skeleton;
 use gesticulate_runtime::skeleton::SkeletonJoint;
@@ -48,6 +53,15 @@ use super::{Next, SkeletonSource, SourceFrame};
 
 /// Largest datagram accepted (a full skeleton is about 1 KB).
 pub const MAX_DATAGRAM: usize = 8192;
+
+/// How far from the sensor a joint may be. Depth sensors (Kinect, OpenNI/NiTE) track
+/// people up to 4.5–8 m away and MediaPipe's world coordinates are within a metre or two
+/// of the hips; 20 m is well past any of them, and whatever is beyond it (1.2e29 m, an
+/// overflowed float) is a broken sender, not a person.
+pub const MAX_JOINT_DISTANCE_M: f32 = 20.0;
+
+/// At most one log line about refused datagrams per this interval.
+pub const REFUSAL_LOG_INTERVAL: Duration = Duration::from_secs(1);
 
 #[derive(Debug, serde::Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -68,6 +82,22 @@ pub enum DatagramError {
     Json(String),
     #[error("unknown joint `{0}` (joints are named as in the skeleton CSV, e.g. `left_hand`)")]
     UnknownJoint(String),
+    #[error(
+        "joint `{joint}` at {position:?} is not within {MAX_JOINT_DISTANCE_M} m of the sensor"
+    )]
+    ImplausiblePosition { joint: String, position: [f32; 3] },
+    #[error("confidence {confidence} of joint `{joint}` is not in [0, 1]")]
+    BadConfidence { joint: String, confidence: f32 },
+    #[error("time stamp `t` {0} is not a finite number of seconds")]
+    BadTime(f64),
+    #[error("datagram of more than {MAX_DATAGRAM} bytes")]
+    TooLarge,
+}
+
+/// Whether `p` can be a joint a sensor sees: finite and within [`MAX_JOINT_DISTANCE_M`].
+fn plausible(p: [f32; 3]) -> bool {
+    p.iter().all(|v| v.is_finite())
+        && p.iter().map(|v| v * v).sum::<f32>() <= MAX_JOINT_DISTANCE_M * MAX_JOINT_DISTANCE_M
 }
 
 /// Parses one datagram into a skeleton (pixels and header unset).
@@ -75,18 +105,33 @@ pub fn parse_datagram(bytes: &[u8]) -> Result<Skeleton, DatagramError> {
     let d: Datagram =
         serde_json::from_slice(bytes).map_err(|e| DatagramError::Json(e.to_string()))?;
     let mut s = Skeleton::untracked();
-    for name in d.confidence.keys() {
+    for (name, &confidence) in &d.confidence {
         SkeletonJoint::from_name(name).ok_or_else(|| DatagramError::UnknownJoint(name.clone()))?;
+        if !(0.0..=1.0).contains(&confidence) {
+            return Err(DatagramError::BadConfidence {
+                joint: name.clone(),
+                confidence,
+            });
+        }
     }
+    let source_time = match d.t {
+        // Finite as the f32 it is kept as: 1e300 s is finite only as an f64.
+        Some(t) if !(t as f32).is_finite() => return Err(DatagramError::BadTime(t)),
+        Some(t) => t as f32,
+        None => f32::NAN,
+    };
     for (name, position) in &d.joints {
         let joint = SkeletonJoint::from_name(name)
             .ok_or_else(|| DatagramError::UnknownJoint(name.clone()))?;
+        if let Some(p) = *position {
+            if !plausible(p) {
+                return Err(DatagramError::ImplausiblePosition {
+                    joint: name.clone(),
+                    position: p,
+                });
+            }
+        }
         let confidence = d.confidence.get(name).copied().unwrap_or(1.0);
-        let confidence = if confidence.is_finite() {
-            confidence.clamp(0.0, 1.0)
-        } else {
-            0.0
-        };
         s.set_joint(joint, *position, confidence);
     }
     s.tracked = u8::from(s.confidence.iter().any(|&c| c > 0.0));
@@ -95,15 +140,63 @@ pub fn parse_datagram(bytes: &[u8]) -> Result<Skeleton, DatagramError> {
             s.head_orientation = o;
         }
     }
-    s.source_time = d.t.map_or(f32::NAN, |t| t as f32);
+    s.source_time = source_time;
     Ok(s)
+}
+
+/// Decides when refused datagrams are logged: the first at once, then at most one line
+/// per interval, each with the count of refusals since the previous line. Pure: the
+/// caller passes the time.
+#[derive(Debug)]
+pub struct RefusalLog {
+    interval: Duration,
+    last_line: Option<Instant>,
+    unlogged: u64,
+}
+
+impl RefusalLog {
+    pub fn new(interval: Duration) -> Self {
+        Self {
+            interval,
+            last_line: None,
+            unlogged: 0,
+        }
+    }
+
+    fn due(&self, now: Instant) -> bool {
+        self.last_line
+            .is_none_or(|last| now.saturating_duration_since(last) >= self.interval)
+    }
+
+    fn take(&mut self, now: Instant) -> u64 {
+        self.last_line = Some(now);
+        std::mem::take(&mut self.unlogged)
+    }
+
+    /// Counts one refusal at `now`; `Some(n)` when a line is due now, `n` the refusals
+    /// it reports (this one included).
+    pub fn refused(&mut self, now: Instant) -> Option<u64> {
+        self.unlogged += 1;
+        self.due(now).then(|| self.take(now))
+    }
+
+    /// `Some(n)` when refusals are still unlogged and a line is due (for a quiet moment
+    /// after a burst, so its count is not held back until the next refusal).
+    pub fn flush(&mut self, now: Instant) -> Option<u64> {
+        (self.unlogged > 0 && self.due(now)).then(|| self.take(now))
+    }
 }
 
 /// Listens for skeleton datagrams.
 pub struct UdpSource {
     socket: UdpSocket,
+    /// One byte more than [`MAX_DATAGRAM`]: a datagram that fills it was longer than the
+    /// limit (the kernel cut it) and is refused rather than parsed cut short.
     buf: Vec<u8>,
     refused: u64,
+    log: RefusalLog,
+    /// The latest refusal, for the next log line.
+    latest: Option<(SocketAddr, DatagramError)>,
 }
 
 impl UdpSource {
@@ -114,8 +207,10 @@ impl UdpSource {
         socket.set_read_timeout(Some(poll.max(Duration::from_millis(1))))?;
         Ok(Self {
             socket,
-            buf: vec![0; MAX_DATAGRAM],
+            buf: vec![0; MAX_DATAGRAM + 1],
             refused: 0,
+            log: RefusalLog::new(REFUSAL_LOG_INTERVAL),
+            latest: None,
         })
     }
 
@@ -128,22 +223,48 @@ impl UdpSource {
     pub fn refused(&self) -> u64 {
         self.refused
     }
+
+    fn refuse(&mut self, from: SocketAddr, e: DatagramError) {
+        self.refused += 1;
+        self.latest = Some((from, e));
+        if let Some(n) = self.log.refused(Instant::now()) {
+            self.log_refusals(n);
+        }
+    }
+
+    fn log_refusals(&mut self, n: u64) {
+        if let Some((from, e)) = &self.latest {
+            if n == 1 {
+                tracing::warn!("refused a datagram from {from}: {e}");
+            } else {
+                tracing::warn!(
+                    "refused {n} datagrams since the last warning; the latest from {from}: {e}"
+                );
+            }
+        }
+    }
 }
 
 impl SkeletonSource for UdpSource {
     fn next_frame(&mut self) -> anyhow::Result<Next> {
         match self.socket.recv_from(&mut self.buf) {
-            Ok((n, from)) => match parse_datagram(&self.buf[..n]) {
-                Ok(skeleton) => Ok(Next::Frame(SourceFrame {
-                    skeleton,
-                    due_s: None,
-                })),
-                Err(e) => {
-                    self.refused += 1;
-                    tracing::warn!("refused a datagram from {from}: {e}");
-                    Ok(Next::Idle)
+            Ok((n, from)) => {
+                let parsed = if n > MAX_DATAGRAM {
+                    Err(DatagramError::TooLarge)
+                } else {
+                    parse_datagram(&self.buf[..n])
+                };
+                match parsed {
+                    Ok(skeleton) => Ok(Next::Frame(SourceFrame {
+                        skeleton,
+                        due_s: None,
+                    })),
+                    Err(e) => {
+                        self.refuse(from, e);
+                        Ok(Next::Idle)
+                    }
                 }
-            },
+            }
             Err(e)
                 if matches!(
                     e.kind(),
@@ -152,6 +273,9 @@ impl SkeletonSource for UdpSource {
                         | std::io::ErrorKind::Interrupted
                 ) =>
             {
+                if let Some(n) = self.log.flush(Instant::now()) {
+                    self.log_refusals(n);
+                }
                 Ok(Next::Idle)
             }
             Err(e) => Err(anyhow::anyhow!("receiving skeleton datagrams: {e}")),
@@ -194,6 +318,129 @@ mod tests {
         ));
         let empty = parse_datagram(br#"{"joints": {}}"#).unwrap();
         assert_eq!(empty.tracked, 0);
+    }
+
+    #[test]
+    fn implausible_positions_times_and_confidences_are_refused() {
+        let refused = |text: &str| parse_datagram(text.as_bytes()).unwrap_err();
+        assert!(matches!(
+            refused(r#"{"joints": {"head": [1.2e29, 0, 1.6]}}"#),
+            DatagramError::ImplausiblePosition { .. }
+        ));
+        // 1e39 overflows an f32 to infinity.
+        assert!(matches!(
+            refused(r#"{"joints": {"head": [1e39, 0, 1.6]}}"#),
+            DatagramError::ImplausiblePosition { .. }
+        ));
+        assert!(matches!(
+            refused(r#"{"joints": {"head": [15, 15, 1.6]}}"#),
+            DatagramError::ImplausiblePosition { .. }
+        ));
+        assert!(matches!(
+            refused(r#"{"t": 1e300, "joints": {}}"#),
+            DatagramError::BadTime(_)
+        ));
+        for c in ["1.5", "-0.1", "1e39"] {
+            let text =
+                format!(r#"{{"joints": {{"head": [2, 0, 1.6]}}, "confidence": {{"head": {c}}}}}"#);
+            assert!(
+                matches!(refused(&text), DatagramError::BadConfidence { .. }),
+                "{c}"
+            );
+        }
+        // At the bounds: still a person.
+        let s = parse_datagram(
+            br#"{"t": 1.7e9, "joints": {"head": [19.9, 0, 1.6], "neck": null},
+                "confidence": {"head": 1, "neck": 0}}"#,
+        )
+        .unwrap();
+        assert_eq!(s.joint(SkeletonJoint::Head), Some([19.9, 0.0, 1.6]));
+        assert_eq!(s.tracked, 1);
+    }
+
+    #[test]
+    fn refusals_are_logged_at_most_once_an_interval_with_their_count() {
+        let t0 = Instant::now();
+        let at = |ms: u64| t0 + Duration::from_millis(ms);
+        let mut log = RefusalLog::new(Duration::from_secs(1));
+        assert_eq!(log.flush(at(0)), None);
+        assert_eq!(log.refused(at(0)), Some(1));
+        // 4,170 in the next second: no line...
+        for i in 0..4170 {
+            assert_eq!(log.refused(at(1 + i * 999 / 4170)), None);
+        }
+        assert_eq!(log.flush(at(999)), None);
+        // ...then one line with all of them.
+        assert_eq!(log.flush(at(1000)), Some(4170));
+        assert_eq!(log.flush(at(5000)), None);
+        assert_eq!(log.refused(at(5000)), Some(1));
+        assert_eq!(log.refused(at(5500)), None);
+        assert_eq!(log.refused(at(6000)), Some(2));
+        // A clock that steps back is not a reason to log more.
+        assert_eq!(log.refused(at(5999)), None);
+    }
+
+    /// Random bytes, datagrams over the limit (cut by the kernel to the buffer) and
+    /// implausible skeletons: all refused and counted, none published, and the source
+    /// still receives the good datagram after them.
+    #[test]
+    fn hostile_datagrams_are_refused_and_the_source_keeps_running() {
+        let mut src =
+            UdpSource::bind("127.0.0.1:0".parse().unwrap(), Duration::from_millis(200)).unwrap();
+        let addr = src.local_addr().unwrap();
+        let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut state = 0x2545_f491_4f6c_dd1du64;
+        let mut random_bytes = |n: usize| -> Vec<u8> {
+            (0..n)
+                .map(|_| {
+                    state ^= state << 13;
+                    state ^= state >> 7;
+                    state ^= state << 17;
+                    state as u8
+                })
+                .collect()
+        };
+        let good = br#"{"joints": {"torso": [2.5, 0.1, 1.1]}}"#;
+        // A valid skeleton padded past the limit: whole it would parse; it must not be
+        // parsed at all, neither whole nor cut.
+        let mut oversized = br#"{"joints": {"torso": [2.5, 0.1, 1.1]}}"#.to_vec();
+        oversized.resize(MAX_DATAGRAM + 1, b' ');
+        let mut huge = good.to_vec();
+        huge.resize(60_000, b' ');
+        let mut hostile: Vec<Vec<u8>> = (0..20).map(|i| random_bytes(1 + i * 97)).collect();
+        hostile.push(oversized);
+        hostile.push(huge);
+        hostile.push(br#"{"joints": {"head": [1.2e29, 0, 1.6]}}"#.to_vec());
+        hostile.push(br#"{"joints": {"head": [2, 0, 1.6]}, "confidence": {"head": 7}}"#.to_vec());
+        hostile.push(br#"{"t": 1e300, "joints": {"head": [2, 0, 1.6]}}"#.to_vec());
+        // One at a time, so the socket's receive buffer never overflows and drops one.
+        for (i, d) in hostile.iter().enumerate() {
+            tx.send_to(d, addr).unwrap();
+            assert!(
+                matches!(src.next_frame().unwrap(), Next::Idle),
+                "hostile datagram {i} was published"
+            );
+        }
+        tx.send_to(good, addr).unwrap();
+        assert_eq!(src.refused(), hostile.len() as u64);
+        match src.next_frame().unwrap() {
+            Next::Frame(f) => assert_eq!(
+                f.skeleton.joint(SkeletonJoint::Torso),
+                Some([2.5, 0.1, 1.1])
+            ),
+            other => panic!("{other:?}"),
+        }
+    }
+
+    #[test]
+    fn a_datagram_of_exactly_the_limit_is_read_whole() {
+        let mut src =
+            UdpSource::bind("127.0.0.1:0".parse().unwrap(), Duration::from_millis(200)).unwrap();
+        let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let mut d = br#"{"joints": {"torso": [2.5, 0.1, 1.1]}}"#.to_vec();
+        d.resize(MAX_DATAGRAM, b' ');
+        tx.send_to(&d, src.local_addr().unwrap()).unwrap();
+        assert!(matches!(src.next_frame().unwrap(), Next::Frame(_)));
     }
 
     #[test]
