@@ -42,7 +42,10 @@ fn hostile_robot(answer: Answer) -> (Endpoint, JoinHandle<()>) {
 
 /// Connects to a robot answering with `answer`; the error the client returns.
 fn connect_to(answer: Answer) -> QiError {
-    let (endpoint, robot) = hostile_robot(answer);
+    connect_to_robot(hostile_robot(answer))
+}
+
+fn connect_to_robot((endpoint, robot): (Endpoint, JoinHandle<()>)) -> QiError {
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
         let _ = tx.send(Session::connect(&endpoint, None).map(|_| ()));
@@ -97,11 +100,19 @@ fn hostile_replies_to_authenticate_are_errors() {
         .map(|seed| {
             std::thread::spawn(move || {
                 let (tx, rx) = mpsc::channel();
-                let e = connect_to(Box::new(move |socket, id| {
-                    let frame = hostile::reply_frame(seed, id).bytes;
-                    let _ = tx.send(can_only_wait_on(&frame, id));
-                    let _ = socket.write_all(&frame);
-                }));
+                // The generator's own robot, as the fuzz tool runs it.
+                let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+                let port = listener.local_addr().unwrap().port();
+                let robot = std::thread::spawn(move || {
+                    hostile::serve_one_login(&listener, |id| {
+                        let frame = hostile::reply_frame(seed, id).bytes;
+                        let _ = tx.send(can_only_wait_on(&frame, id));
+                        frame
+                    })
+                    .unwrap();
+                });
+                let endpoint = Endpoint::parse(&format!("tcp://127.0.0.1:{port}")).unwrap();
+                let e = connect_to_robot((endpoint, robot));
                 (seed, e, rx.recv().unwrap())
             })
         })

@@ -262,6 +262,26 @@ pub fn reply_frame(seed: u64, id: u32) -> HostileFrame {
     HostileFrame { class, seed, bytes }
 }
 
+/// Plays a hostile robot for one connection on `listener`: accepts it, reads the
+/// client's first message (its `authenticate` call), writes `answer(id)` for that
+/// message's id, then holds the connection open, reading and dropping what the client
+/// sends, until the client closes it. The client must judge the reply itself, not learn
+/// from a closed socket. For a fuzz run against the sink:
+/// `serve_one_login(&listener, |id| reply_frame(seed, id).bytes)`.
+pub fn serve_one_login(
+    listener: &std::net::TcpListener,
+    answer: impl FnOnce(u32) -> Vec<u8>,
+) -> std::io::Result<()> {
+    use std::io::{Read, Write};
+    let (mut socket, _) = listener.accept()?;
+    let call = message::read_message(&mut socket)?;
+    // A client that already gave up is no failure of the robot.
+    let _ = socket.write_all(&answer(call.address.id));
+    let mut sink = [0u8; 4096];
+    while matches!(socket.read(&mut sink), Ok(n) if n > 0) {}
+    Ok(())
+}
+
 /// Runs `frame` through what the client does with a reply to `authenticate`: reads it
 /// from a stream, decodes its value and reads the login's outcome. Every hostile frame
 /// must end here as `Err` (or, for a harmless mutation, `Ok`), never as a panic.
