@@ -22,6 +22,8 @@ pub const AUTH_TOKEN_KEY: &str = "auth_token";
 pub const STATE_ERROR: u32 = 1;
 pub const STATE_CONTINUE: u32 = 2;
 pub const STATE_DONE: u32 = 3;
+/// How much of the server's refusal reason is kept.
+const REASON_CHARS: usize = 300;
 
 /// The capabilities libqi 4.0 (PyPI `qi` 3.1.5) sends, in its (sorted) order.
 pub const CLIENT_CAPABILITIES: [(&str, bool); 6] = [
@@ -127,13 +129,14 @@ pub fn auth_outcome(reply: &Value) -> AuthOutcome {
     match state {
         Some(STATE_DONE) => AuthOutcome::Done,
         Some(STATE_CONTINUE) => AuthOutcome::Continue,
-        Some(STATE_ERROR) => AuthOutcome::Refused(
+        // The reason is the server's text: cut, as a hostile one can be megabytes.
+        Some(STATE_ERROR) => AuthOutcome::Refused(super::shortened(
             reply
                 .get(AUTH_ERROR_KEY)
                 .and_then(Value::as_str)
-                .unwrap_or("no reason given")
-                .to_string(),
-        ),
+                .unwrap_or("no reason given"),
+            REASON_CHARS,
+        )),
         Some(other) => AuthOutcome::Refused(format!("unknown authentication state {other}")),
         None => AuthOutcome::Refused("reply has no authentication state".into()),
     }
@@ -212,5 +215,13 @@ mod tests {
             auth_outcome(&reply(vec![])),
             AuthOutcome::Refused(_)
         ));
+        let long = "x".repeat(1 << 20);
+        let AuthOutcome::Refused(reason) = auth_outcome(&reply(vec![
+            (AUTH_STATE_KEY, Value::UInt32(1)),
+            (AUTH_ERROR_KEY, Value::String(long)),
+        ])) else {
+            panic!("not refused")
+        };
+        assert!(reason.len() < 400, "{}", reason.len());
     }
 }

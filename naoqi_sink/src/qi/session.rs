@@ -30,6 +30,9 @@ pub const METAOBJECT_SIGNATURE: &str = "({I(Issss[(ss)<MetaMethodParameter,name,
 
 /// How long connecting and the login may take.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
+/// How many of a service's other endpoints are tried before falling back to the main
+/// connection (a robot lists two or three: loopback, its Wi-Fi and Ethernet addresses).
+const MAX_ENDPOINTS_TRIED: usize = 3;
 /// How long an ordinary (non-blocking on the robot) call may take.
 pub const CALL_TIMEOUT: Duration = Duration::from_secs(10);
 /// Silence on the socket after which TCP probes the robot, then the probes' interval and
@@ -912,7 +915,13 @@ impl Session {
             if let Some(c) = others.iter().find(|c| candidates.contains(c.endpoint())) {
                 return c.clone();
             }
-            for e in candidates.iter().filter(|e| e.tls == self.endpoint.tls) {
+            // A ServiceDirectory can list any number of endpoints: trying each for
+            // CONNECT_TIMEOUT would let a hostile one stall the sink for hours.
+            for e in candidates
+                .iter()
+                .filter(|e| e.tls == self.endpoint.tls)
+                .take(MAX_ENDPOINTS_TRIED)
+            {
                 if let Ok(c) = Connection::open(e, self.credentials.as_ref()) {
                     let c = Arc::new(c);
                     others.push(c.clone());
