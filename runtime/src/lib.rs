@@ -14,6 +14,7 @@ pub mod log;
 pub mod mcap_io;
 pub mod msg;
 pub mod pepper;
+pub mod segments;
 pub mod services;
 pub mod skeleton;
 pub mod tools;

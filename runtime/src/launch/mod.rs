@@ -19,4 +19,6 @@ pub use file::{parse_set, LaunchError, LaunchFile, NodeSpec, RestartPolicy};
 pub use graph::{Graph, GraphCheck, GraphNode, Problem};
 pub use role::{Input, Need, Output, Ports, Registry, Role, RoleError, RoleSpec};
 pub use run::{install_stop_handler, load_graph, run, RunArgs, RunningGraph};
-pub use supervisor::{backoff_delay, should_restart, RestartBudget, Supervisor, SupervisorEvent};
+pub use supervisor::{
+    backoff_delay, should_restart, RestartBudget, Supervisor, SupervisorEvent, RESTARTS_ENV,
+};

@@ -78,6 +78,11 @@ impl RestartBudget {
     }
 }
 
+/// Environment variable each node is started with: how many times it was restarted
+/// before (0 on its first start), so a node can tell a restart from a fresh start (the
+/// recorder continues the run's recording in a new segment instead of starting it over).
+pub const RESTARTS_ENV: &str = "GESTICULATE_RESTARTS";
+
 /// A node that has run long enough is considered healthy again: its back-off starts over.
 const HEALTHY_AFTER: Duration = Duration::from_secs(10);
 
@@ -93,6 +98,8 @@ struct SupervisedNode {
     budget: RestartBudget,
     /// Restarts since the node last ran healthy (for the back-off).
     consecutive: u32,
+    /// Restarts since the graph started (for [`RESTARTS_ENV`]).
+    restarts: u32,
     died_at: Option<Instant>,
 }
 
@@ -157,6 +164,7 @@ impl Supervisor {
                 node,
                 state: NodeState::Waiting { until: now },
                 consecutive: 0,
+                restarts: 0,
                 died_at: None,
             })
             .collect();
@@ -274,13 +282,15 @@ impl Supervisor {
                         }
                     }
                     NodeState::Waiting { until } if *until <= now => {
-                        let child = spawn_node(exe, &n.node)?;
+                        let restarts = n.restarts + u32::from(n.died_at.is_some());
+                        let child = spawn_node(exe, &n.node, restarts)?;
                         let pid = child.id();
                         n.state = NodeState::Running { child, since: now };
                         events.push(match n.died_at.take() {
                             Some(died) => {
                                 n.budget.spend(now);
                                 n.consecutive += 1;
+                                n.restarts = restarts;
                                 SupervisorEvent::Restarted {
                                     node: name,
                                     pid,
@@ -379,11 +389,12 @@ fn describe(status: &ExitStatus) -> String {
     }
 }
 
-fn spawn_node(exe: &Path, node: &GraphNode) -> Result<Child, LaunchError> {
+fn spawn_node(exe: &Path, node: &GraphNode, restarts: u32) -> Result<Child, LaunchError> {
     let spec = &node.spec;
     let mut cmd = Command::new(exe);
     cmd.args(&node.argv)
         .envs(&spec.env)
+        .env(RESTARTS_ENV, restarts.to_string())
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
