@@ -12,6 +12,7 @@ use crate::node::{
 };
 use crate::recording::{load_recording, Format};
 use crate::render::{GlovePattern, GloveStyle};
+use crate::source::allow::{sender_filter, AllowList};
 
 /// The `[skeleton]` section of a config file.
 #[derive(Debug, Clone, Default, serde::Deserialize)]
@@ -25,6 +26,7 @@ pub struct SkeletonConfig {
     pub looping: Option<bool>,
     pub as_fast_as_possible: Option<bool>,
     pub listen: Option<String>,
+    pub allow: Option<Vec<String>>,
     pub seed: Option<u64>,
     pub rate: Option<f64>,
     pub frames: Option<u64>,
@@ -60,9 +62,13 @@ pub struct SkeletonArgs {
     /// Publish without pacing (benchmarks).
     #[arg(long)]
     pub as_fast_as_possible: bool,
-    /// Address the udp source listens on.
+    /// Address the udp source listens on (default 127.0.0.1:9870, this machine only).
     #[arg(long)]
     pub listen: Option<String>,
+    /// Senders the udp source takes: an IP or a CIDR block, repeatable or comma-separated;
+    /// required to listen beyond loopback. It filters, it does not authenticate.
+    #[arg(long, value_name = "IP|CIDR")]
+    pub allow: Vec<String>,
     /// Seed of the synthetic motion.
     #[arg(long)]
     pub seed: Option<u64>,
@@ -89,6 +95,10 @@ pub struct SkeletonArgs {
     pub distance_m: Option<f32>,
 }
 
+/// Where the udp source listens unless told: this machine only (ARCHITECTURE.md,
+/// "Security").
+pub const DEFAULT_UDP_LISTEN: &str = "127.0.0.1:9870";
+
 /// Merges config and flags into the node's plan (flags win).
 pub fn skeleton_plan(args: &SkeletonArgs) -> anyhow::Result<SkeletonPlan> {
     let c: SkeletonConfig = load_section(args.config.as_deref(), "skeleton")?;
@@ -106,17 +116,31 @@ pub fn skeleton_plan(args: &SkeletonArgs) -> anyhow::Result<SkeletonPlan> {
         rate_hz.is_finite() && rate_hz > 0.0,
         "--rate must be positive, not {rate_hz}"
     );
+    let listen_text = args
+        .listen
+        .clone()
+        .or(c.listen)
+        .unwrap_or_else(|| DEFAULT_UDP_LISTEN.into());
+    let listen: std::net::SocketAddr = listen_text.parse().with_context(|| {
+        format!("--listen `{listen_text}` is not an address like {DEFAULT_UDP_LISTEN}")
+    })?;
+    let allow = AllowList::parse(if args.allow.is_empty() {
+        c.allow.as_deref().unwrap_or_default()
+    } else {
+        &args.allow
+    })?;
+    if source == SkeletonSourceKind::Udp {
+        // Refused here, so `run --check` names it before anything starts.
+        sender_filter(listen, &allow)?;
+    }
     Ok(SkeletonPlan {
         source,
         input: args.input.clone().or(c.input),
         format: args.format.or(c.format),
         speed: (!as_fast).then_some(speed),
         looping: args.looping || c.looping.unwrap_or(false),
-        listen: args
-            .listen
-            .clone()
-            .or(c.listen)
-            .unwrap_or_else(|| "0.0.0.0:9870".into()),
+        listen,
+        allow,
         seed: args.seed.or(c.seed).unwrap_or(0),
         rate_hz,
         frames: args.frames.or(c.frames),

@@ -72,7 +72,9 @@ pub struct SkeletonPlan {
     /// `None`: as fast as possible.
     pub speed: Option<f64>,
     pub looping: bool,
-    pub listen: String,
+    pub listen: std::net::SocketAddr,
+    /// `--allow`: the senders the udp source takes.
+    pub allow: crate::source::allow::AllowList,
     pub seed: u64,
     pub rate_hz: f64,
     pub frames: Option<u64>,
@@ -126,13 +128,7 @@ fn build_source(plan: &SkeletonPlan) -> anyhow::Result<Box<dyn SkeletonSource>> 
             Box::new(ReplaySource::new(frames, plan.looping))
         }
         SkeletonSourceKind::Udp => {
-            let addr = plan.listen.parse().with_context(|| {
-                format!(
-                    "--listen `{}` is not an address like 0.0.0.0:9870",
-                    plan.listen
-                )
-            })?;
-            let src = UdpSource::bind(addr, Duration::from_millis(100))?;
+            let src = UdpSource::bind(plan.listen, &plan.allow, Duration::from_millis(100))?;
             tracing::info!(
                 "listening for skeleton datagrams on udp://{}",
                 src.local_addr()?

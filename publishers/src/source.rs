@@ -6,6 +6,7 @@ use gesticulate_runtime::msg::{Intrinsics, Skeleton};
 
 use crate::csv::SkeletonFrame;
 
+pub mod allow;
 pub mod synthetic;
 pub mod udp;
 

@@ -49,6 +49,7 @@ use std::time::{Duration, Instant};
 use gesticulate_runtime::msg::Skeleton;
 use gesticulate_runtime::skeleton::SkeletonJoint;
 
+use super::allow::{sender_filter, AllowList};
 use super::{Next, SkeletonSource, SourceFrame};
 
 /// Largest datagram accepted (a full skeleton is about 1 KB).
@@ -92,6 +93,8 @@ pub enum DatagramError {
     BadTime(f64),
     #[error("datagram of more than {MAX_DATAGRAM} bytes")]
     TooLarge,
+    #[error("the sender is not on the --allow list")]
+    NotAllowed,
 }
 
 /// Whether `p` can be a joint a sensor sees: finite and within [`MAX_JOINT_DISTANCE_M`].
@@ -197,11 +200,16 @@ pub struct UdpSource {
     log: RefusalLog,
     /// The latest refusal, for the next log line.
     latest: Option<(SocketAddr, DatagramError)>,
+    /// The senders taken (`None`: anyone, on a loopback listener).
+    senders: Option<AllowList>,
 }
 
 impl UdpSource {
-    /// Binds `listen`; `poll` is how long one `next_frame` waits for a datagram.
-    pub fn bind(listen: SocketAddr, poll: Duration) -> anyhow::Result<Self> {
+    /// Binds `listen`, taking datagrams only from `allow` (which an address other than
+    /// loopback requires, see [`sender_filter`]); `poll` is how long one `next_frame` waits
+    /// for a datagram.
+    pub fn bind(listen: SocketAddr, allow: &AllowList, poll: Duration) -> anyhow::Result<Self> {
+        let senders = sender_filter(listen, allow)?;
         let socket = UdpSocket::bind(listen)
             .map_err(|e| anyhow::anyhow!("cannot listen for skeletons on udp://{listen}: {e}"))?;
         socket.set_read_timeout(Some(poll.max(Duration::from_millis(1))))?;
@@ -211,6 +219,7 @@ impl UdpSource {
             refused: 0,
             log: RefusalLog::new(REFUSAL_LOG_INTERVAL),
             latest: None,
+            senders,
         })
     }
 
@@ -249,7 +258,10 @@ impl SkeletonSource for UdpSource {
     fn next_frame(&mut self) -> anyhow::Result<Next> {
         match self.socket.recv_from(&mut self.buf) {
             Ok((n, from)) => {
-                let parsed = if n > MAX_DATAGRAM {
+                let allowed = self.senders.as_ref().is_none_or(|a| a.allows(from.ip()));
+                let parsed = if !allowed {
+                    Err(DatagramError::NotAllowed)
+                } else if n > MAX_DATAGRAM {
                     Err(DatagramError::TooLarge)
                 } else {
                     parse_datagram(&self.buf[..n])
@@ -385,8 +397,12 @@ mod tests {
     /// still receives the good datagram after them.
     #[test]
     fn hostile_datagrams_are_refused_and_the_source_keeps_running() {
-        let mut src =
-            UdpSource::bind("127.0.0.1:0".parse().unwrap(), Duration::from_millis(200)).unwrap();
+        let mut src = UdpSource::bind(
+            "127.0.0.1:0".parse().unwrap(),
+            &AllowList::default(),
+            Duration::from_millis(200),
+        )
+        .unwrap();
         let addr = src.local_addr().unwrap();
         let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
         let mut state = 0x2545_f491_4f6c_dd1du64;
@@ -434,8 +450,12 @@ mod tests {
 
     #[test]
     fn a_datagram_of_exactly_the_limit_is_read_whole() {
-        let mut src =
-            UdpSource::bind("127.0.0.1:0".parse().unwrap(), Duration::from_millis(200)).unwrap();
+        let mut src = UdpSource::bind(
+            "127.0.0.1:0".parse().unwrap(),
+            &AllowList::default(),
+            Duration::from_millis(200),
+        )
+        .unwrap();
         let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
         let mut d = br#"{"joints": {"torso": [2.5, 0.1, 1.1]}}"#.to_vec();
         d.resize(MAX_DATAGRAM, b' ');
@@ -445,8 +465,12 @@ mod tests {
 
     #[test]
     fn receives_over_a_real_socket() {
-        let mut src =
-            UdpSource::bind("127.0.0.1:0".parse().unwrap(), Duration::from_millis(200)).unwrap();
+        let mut src = UdpSource::bind(
+            "127.0.0.1:0".parse().unwrap(),
+            &AllowList::default(),
+            Duration::from_millis(200),
+        )
+        .unwrap();
         let addr = src.local_addr().unwrap();
         let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
         tx.send_to(b"nonsense", addr).unwrap();
@@ -465,5 +489,45 @@ mod tests {
             other => panic!("{other:?}"),
         }
         assert!(matches!(src.next_frame().unwrap(), Next::Idle));
+    }
+
+    #[test]
+    fn a_sender_not_allowed_is_refused_and_counted() {
+        // Two loopback senders: 127.0.0.2 is allowed, 127.0.0.1 is not.
+        let allow = AllowList::parse(&["127.0.0.2"]).unwrap();
+        let mut src = UdpSource::bind(
+            "127.0.0.1:0".parse().unwrap(),
+            &allow,
+            Duration::from_millis(200),
+        )
+        .unwrap();
+        let addr = src.local_addr().unwrap();
+        let good = br#"{"joints": {"torso": [2.5, 0.1, 1.1]}}"#;
+        let stranger = UdpSocket::bind("127.0.0.1:0").unwrap();
+        stranger.send_to(good, addr).unwrap();
+        assert!(matches!(src.next_frame().unwrap(), Next::Idle));
+        assert_eq!(src.refused(), 1);
+        let friend = UdpSocket::bind("127.0.0.2:0").unwrap();
+        friend.send_to(good, addr).unwrap();
+        assert!(matches!(src.next_frame().unwrap(), Next::Frame(_)));
+        assert_eq!(src.refused(), 1);
+    }
+
+    #[test]
+    fn a_listener_beyond_loopback_needs_an_allow_list() {
+        let e = UdpSource::bind(
+            "0.0.0.0:0".parse().unwrap(),
+            &AllowList::default(),
+            Duration::from_millis(10),
+        )
+        .err()
+        .expect("refused");
+        assert!(e.to_string().contains("--allow"), "{e}");
+        assert!(UdpSource::bind(
+            "0.0.0.0:0".parse().unwrap(),
+            &AllowList::parse(&["127.0.0.1"]).unwrap(),
+            Duration::from_millis(10),
+        )
+        .is_ok());
     }
 }
