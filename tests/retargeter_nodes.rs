@@ -94,14 +94,14 @@ fn retarget_and_hands_nodes() {
         header.header.capture_ns = 0;
         frames
             .publish(header, |bytes| {
-                for (i, px) in bytes.chunks_exact_mut(3).enumerate() {
+                for i in 0..bytes.len() / 3 {
                     let (x, y) = ((i % 320) as f32, (i / 320) as f32);
                     let glove = (x - at[0]).abs() < 6.0 && (y - at[1]).abs() < 6.0;
-                    px.copy_from_slice(if glove {
+                    bytes.put(if glove {
                         &[40, 170, 30]
                     } else {
                         &[120, 118, 115]
-                    });
+                    })?;
                 }
                 Ok(())
             })

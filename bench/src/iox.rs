@@ -7,10 +7,10 @@
 //! prefix ([`PREFIX_ENV`]), set by the sender for itself and for its peer, so hops never
 //! see each other's services.
 
-use std::mem::MaybeUninit;
+use std::time::{Duration, Instant};
 
 pub use gesticulate_runtime::bus::PREFIX_ENV;
-use gesticulate_runtime::bus::{Bus, BusError, BytesPublisher, BytesSubscriber};
+use gesticulate_runtime::bus::{Bus, BusError, ByteWriter, BytesPublisher, BytesSubscriber};
 
 use crate::link::{Link, LinkError, Spinner, Wake, RECEIVE_TIMEOUT};
 use crate::payload::ACK_BYTES;
@@ -18,9 +18,19 @@ use crate::payload::ACK_BYTES;
 /// Longest single wait of an event-mode receiver. iceoryx2 0.10's event can lose a
 /// wake-up (a notifier that finds the listener's state `NOTIFIED` sends no datagram,
 /// while the datagram that state stands for was already drained): rather than hang, the
-/// receiver looks again after this long and counts a lost wake-up. Such a message's
-/// latency includes the slice, so it shows in the maximum.
-pub const WAKE_SLICE: std::time::Duration = std::time::Duration::from_millis(10);
+/// receiver looks again after this long and counts a lost wake-up (see
+/// [`is_lost_wakeup`]). Such a message's latency includes the slice, so it shows in the
+/// maximum.
+pub const WAKE_SLICE: Duration = Duration::from_millis(10);
+
+/// Whether a wait of the receiver lost a wake-up: it ran its whole `slice` (timed out)
+/// with no notification although a sample was queued. A wait that returns early with no
+/// notification is no loss: iceoryx2 0.10's events are not a queue (upstream #925,
+/// #1811), and a wait may end on a spurious wake, or on a notification another wait
+/// already took, after which the receiver just looks again.
+pub fn is_lost_wakeup(notifications: u64, waited: Duration, slice: Duration, queued: bool) -> bool {
+    notifications == 0 && queued && waited >= slice
+}
 
 /// The payload's service.
 const FORWARD: &str = "gesticulate/bench/forward";
@@ -49,10 +59,7 @@ pub struct IoxLink {
 }
 
 fn bus_err(what: &'static str) -> impl FnOnce(BusError) -> LinkError {
-    move |e| LinkError::Iceoryx {
-        what,
-        detail: e.to_string(),
-    }
+    move |source| LinkError::Iceoryx { what, source }
 }
 
 impl IoxLink {
@@ -85,7 +92,7 @@ impl Link for IoxLink {
     fn send(
         &mut self,
         len: usize,
-        write: &mut dyn FnMut(&mut [MaybeUninit<u8>]),
+        write: &mut dyn FnMut(&mut ByteWriter),
     ) -> Result<(), LinkError> {
         if len > self.max_send {
             return Err(LinkError::TooLarge {
@@ -94,23 +101,20 @@ impl Link for IoxLink {
             });
         }
         // Every `write` the harness passes fills the whole payload (see `payload::compose`
-        // and `payload::compose_ack` with a buffer of ACK_BYTES), as `publish` requires.
+        // and `payload::compose_ack`); `publish` refuses one that does not.
         let recipients = self
             .publisher
             .publish(len, 0, self.wake == Wake::Event, |buf| write(buf))
             .map_err(bus_err("sending a sample"))?;
         if recipients == 0 {
-            return Err(LinkError::Iceoryx {
-                what: "sending a sample",
-                detail: "no subscriber received it".into(),
-            });
+            return Err(LinkError::NoRecipient);
         }
         Ok(())
     }
 
     fn recv(&mut self, read: &mut dyn FnMut(&[u8])) -> Result<(), LinkError> {
         let mut spinner = Spinner::new(RECEIVE_TIMEOUT);
-        let start = std::time::Instant::now();
+        let start = Instant::now();
         loop {
             if let Some(sample) = self
                 .subscriber
@@ -123,17 +127,16 @@ impl Link for IoxLink {
             match self.wake {
                 Wake::Poll => spinner.spin()?,
                 Wake::Event => {
+                    let waiting = Instant::now();
                     let woken = self
                         .subscriber
                         .wait(WAKE_SLICE)
                         .map_err(bus_err("waiting for an event"))?;
-                    if woken == 0 {
-                        if self.subscriber.has_samples() {
-                            // A sample arrived and its notification never woke us.
-                            self.lost_wakeups += 1;
-                        } else if start.elapsed() > RECEIVE_TIMEOUT {
-                            return Err(LinkError::Timeout(RECEIVE_TIMEOUT));
-                        }
+                    let waited = waiting.elapsed();
+                    if is_lost_wakeup(woken, waited, WAKE_SLICE, self.subscriber.has_samples()) {
+                        self.lost_wakeups += 1;
+                    } else if woken == 0 && start.elapsed() > RECEIVE_TIMEOUT {
+                        return Err(LinkError::Timeout(RECEIVE_TIMEOUT));
                     }
                 }
             }
@@ -142,5 +145,29 @@ impl Link for IoxLink {
 
     fn lost_wakeups(&self) -> u64 {
         self.lost_wakeups
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const SLICE: Duration = Duration::from_millis(10);
+
+    #[test]
+    fn a_wait_that_ran_its_slice_while_a_sample_was_queued_lost_a_wake_up() {
+        assert!(is_lost_wakeup(0, SLICE, SLICE, true));
+        assert!(is_lost_wakeup(0, SLICE * 2, SLICE, true));
+    }
+
+    #[test]
+    fn an_early_return_with_nothing_taken_is_a_spurious_wake_not_a_loss() {
+        assert!(!is_lost_wakeup(0, Duration::from_micros(30), SLICE, true));
+    }
+
+    #[test]
+    fn a_wake_up_that_came_or_a_slice_with_nothing_queued_is_no_loss() {
+        assert!(!is_lost_wakeup(1, SLICE, SLICE, true));
+        assert!(!is_lost_wakeup(0, SLICE, SLICE, false));
     }
 }

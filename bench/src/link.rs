@@ -2,8 +2,9 @@
 //! and wake modes, and the copying transports (Unix domain and TCP loopback sockets).
 
 use std::io::{self, Read, Write};
-use std::mem::MaybeUninit;
 use std::time::Duration;
+
+use gesticulate_runtime::bus::ByteWriter;
 
 use crate::os::monotonic_ns;
 
@@ -94,8 +95,14 @@ pub enum LinkError {
     Timeout(Duration),
     #[error("message of {len} bytes exceeds the link's maximum of {max}")]
     TooLarge { len: usize, max: usize },
-    #[error("iceoryx2: {what}: {detail}")]
-    Iceoryx { what: &'static str, detail: String },
+    #[error("iceoryx2: {what}")]
+    Iceoryx {
+        what: &'static str,
+        #[source]
+        source: gesticulate_runtime::bus::BusError,
+    },
+    #[error("iceoryx2: no subscriber received the sample")]
+    NoRecipient,
 }
 
 /// One end of a hop: sends messages that a closure writes in place, receives messages that
@@ -103,11 +110,8 @@ pub enum LinkError {
 pub trait Link {
     /// Sends one message of `len` bytes; `write` fills the buffer the message travels in
     /// (shared memory for iceoryx2, a user buffer the kernel then copies for sockets).
-    fn send(
-        &mut self,
-        len: usize,
-        write: &mut dyn FnMut(&mut [MaybeUninit<u8>]),
-    ) -> Result<(), LinkError>;
+    fn send(&mut self, len: usize, write: &mut dyn FnMut(&mut ByteWriter))
+        -> Result<(), LinkError>;
     /// Waits (per the wake mode) for the next message and hands it to `read`.
     fn recv(&mut self, read: &mut dyn FnMut(&[u8])) -> Result<(), LinkError>;
     /// Messages that were waiting but whose wake-up never came (see
@@ -257,7 +261,7 @@ impl<S: Socket> Link for StreamLink<S> {
     fn send(
         &mut self,
         len: usize,
-        write: &mut dyn FnMut(&mut [MaybeUninit<u8>]),
+        write: &mut dyn FnMut(&mut ByteWriter),
     ) -> Result<(), LinkError> {
         if len > self.max_len || len > u32::MAX as usize {
             return Err(LinkError::TooLarge {
@@ -267,7 +271,7 @@ impl<S: Socket> Link for StreamLink<S> {
         }
         self.buf.resize(PREFIX_BYTES + len, 0);
         self.buf[..PREFIX_BYTES].copy_from_slice(&(len as u32).to_le_bytes());
-        write(crate::payload::as_uninit(&mut self.buf[PREFIX_BYTES..]));
+        write(&mut ByteWriter::over_bytes(&mut self.buf[PREFIX_BYTES..]));
         self.write_all()
     }
 

@@ -6,7 +6,7 @@
 //! payload size. The sender fills every byte once per message (as a real producer writes a
 //! whole frame), then writes the stamp last, so `send_ns` marks "the message is ready".
 
-use std::mem::MaybeUninit;
+use gesticulate_runtime::bus::ByteWriter;
 
 /// Bytes of the stamp at the start of every payload.
 pub const STAMP_BYTES: usize = 16;
@@ -53,17 +53,16 @@ pub fn filler(seq: u64) -> u8 {
 }
 
 /// Fills `buf` entirely for payload `seq`, then stamps it with `now()` read after the fill.
-/// Returns the stamp. `buf` may be uninitialised memory (a loaned shared-memory sample).
-pub fn compose(buf: &mut [MaybeUninit<u8>], seq: u64, now: impl FnOnce() -> u64) -> Stamp {
+/// Returns the stamp. `buf` may write into uninitialised memory (a loaned shared-memory
+/// sample): the fill initialises every byte, the stamp then rewrites the first ones.
+pub fn compose(buf: &mut ByteWriter, seq: u64, now: impl FnOnce() -> u64) -> Stamp {
     assert!(buf.len() >= STAMP_BYTES, "payload shorter than its stamp");
-    // SAFETY: `write_bytes` writes `buf.len()` bytes into memory `buf` owns; writing never
-    // reads the (possibly uninitialised) old contents.
-    unsafe { std::ptr::write_bytes(buf.as_mut_ptr(), filler(seq), buf.len()) };
+    buf.fill(filler(seq));
     let stamp = Stamp {
         seq,
         send_ns: now(),
     };
-    write_words(buf, &[stamp.seq, stamp.send_ns]);
+    write_words(buf.written_mut(), &[stamp.seq, stamp.send_ns]);
     stamp
 }
 
@@ -83,9 +82,11 @@ pub fn read_stamp(buf: &[u8]) -> Result<Stamp, PayloadError> {
     Ok(Stamp { seq, send_ns })
 }
 
-/// Writes an acknowledgement into the first [`ACK_BYTES`] of `buf`.
-pub fn compose_ack(buf: &mut [MaybeUninit<u8>], ack: Ack) {
-    write_words(buf, &[ack.seq, ack.send_ns, ack.recv_ns]);
+/// Writes an acknowledgement into the first [`ACK_BYTES`] of `buf` (zeroes after them, if
+/// the buffer is longer).
+pub fn compose_ack(buf: &mut ByteWriter, ack: Ack) {
+    buf.fill(0);
+    write_words(buf.written_mut(), &[ack.seq, ack.send_ns, ack.recv_ns]);
 }
 
 /// Reads an acknowledgement.
@@ -98,11 +99,9 @@ pub fn read_ack(buf: &[u8]) -> Result<Ack, PayloadError> {
     })
 }
 
-fn write_words(buf: &mut [MaybeUninit<u8>], words: &[u64]) {
+fn write_words(buf: &mut [u8], words: &[u64]) {
     for (chunk, word) in buf.chunks_exact_mut(8).zip(words) {
-        for (slot, byte) in chunk.iter_mut().zip(word.to_le_bytes()) {
-            slot.write(byte);
-        }
+        chunk.copy_from_slice(&word.to_le_bytes());
     }
 }
 
@@ -120,14 +119,6 @@ fn read_words<const N: usize>(buf: &[u8]) -> Result<[u64; N], PayloadError> {
     Ok(words)
 }
 
-/// Views an initialised byte buffer as writable possibly-uninitialised memory, the form
-/// [`compose`] takes; sound because [`compose`] only ever writes initialised bytes.
-pub fn as_uninit(buf: &mut [u8]) -> &mut [MaybeUninit<u8>] {
-    // SAFETY: `MaybeUninit<u8>` has the layout of `u8`; callers here only write
-    // initialised values through the view, so `buf` stays initialised.
-    unsafe { std::slice::from_raw_parts_mut(buf.as_mut_ptr().cast(), buf.len()) }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -135,7 +126,7 @@ mod tests {
     #[test]
     fn a_composed_payload_reads_back_its_stamp() {
         let mut buf = vec![0u8; 64];
-        let stamp = compose(as_uninit(&mut buf), 7, || 123_456);
+        let stamp = compose(&mut ByteWriter::over_bytes(&mut buf), 7, || 123_456);
         assert_eq!(
             stamp,
             Stamp {
@@ -150,9 +141,9 @@ mod tests {
     #[test]
     fn a_stale_payload_is_caught_by_its_last_byte() {
         let mut buf = vec![0u8; 64];
-        compose(as_uninit(&mut buf), 7, || 1);
+        compose(&mut ByteWriter::over_bytes(&mut buf), 7, || 1);
         // A newer stamp over an older body: the buffer was not refilled.
-        write_words(as_uninit(&mut buf), &[8, 2]);
+        write_words(&mut buf, &[8, 2]);
         assert!(matches!(
             read_stamp(&buf),
             Err(PayloadError::Corrupt { seq: 8, .. })
@@ -179,7 +170,7 @@ mod tests {
             recv_ns: 1_750,
         };
         let mut buf = [0u8; ACK_BYTES];
-        compose_ack(as_uninit(&mut buf), ack);
+        compose_ack(&mut ByteWriter::over_bytes(&mut buf), ack);
         assert_eq!(read_ack(&buf), Ok(ack));
         assert_eq!(ack.latency_ns(), 750);
     }

@@ -250,7 +250,7 @@ fn run_synthetic_camera(plan: &CameraPlan) -> anyhow::Result<()> {
         let first = *first_capture.get_or_insert(capture_ns);
         let t = capture_ns.saturating_sub(first) as f64 * 1e-9;
         frames.publish(camera_header(layout, intrinsics, capture_ns), |bytes| {
-            render_frame(bytes, layout, &skeleton, &intrinsics, plan, t);
+            render_frame(bytes.zeroed_rest(), layout, &skeleton, &intrinsics, plan, t);
             Ok(())
         })?;
         published += 1;
@@ -298,7 +298,7 @@ fn run_opencv_camera(plan: &CameraPlan) -> anyhow::Result<()> {
         let mut ended = false;
         let header = camera_header(layout, intrinsics, clock.now_ns());
         let sent = frames.publish(header, |bytes| {
-            if !camera.read_into(bytes)? {
+            if !camera.read_into(bytes.zeroed_rest())? {
                 ended = true;
                 anyhow::bail!("end of stream");
             }

@@ -54,12 +54,7 @@ fn node_publishes_a_skeleton_and_hands_per_processed_frame_and_never_queues() {
             ..Default::default()
         };
         header.header.capture_ns = capture_ns;
-        frames
-            .publish(header, |b| {
-                b.copy_from_slice(&bytes);
-                Ok(())
-            })
-            .unwrap();
+        frames.publish(header, |b| Ok(b.put(&bytes)?)).unwrap();
         sent.insert(capture_ns);
     };
 

@@ -333,10 +333,7 @@ impl AnyPublisher {
             Self::Camera(p) => {
                 let image = json::parse_compressed_image(value).map_err(|e| anyhow::anyhow!(e))?;
                 let (header, bgr) = decode_jpeg(&image.jpeg, image.intrinsics)?;
-                p.publish(header, |frame| {
-                    frame.copy_from_slice(&bgr);
-                    Ok(())
-                })?;
+                p.publish(header, |frame| Ok(frame.put(&bgr)?))?;
                 Ok(())
             }
         }

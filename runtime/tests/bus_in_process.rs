@@ -171,3 +171,71 @@ fn newest_frame_while_a_publisher_races(bus: &Bus, prefix: &str, header: CameraH
     let sent = publishing.join().unwrap();
     assert!(seen > 0 && sent > 0, "seen {seen} of {sent} frames");
 }
+
+/// A writer that leaves part of a message unwritten gets it refused, naming the service
+/// and how much was written: nothing uninitialised reaches a reader.
+#[test]
+fn an_incompletely_written_message_is_refused_not_sent() {
+    use gesticulate_runtime::bus::BusError;
+    let graph = isolate("c");
+    let bus = Bus::on_graph(&graph.0, "incomplete").unwrap();
+    let mut frames = bus.frame_publisher(8 * 2 * 3).unwrap();
+    let reader = bus.frame_subscriber().unwrap();
+    let header = CameraHeader {
+        width: 8,
+        height: 2,
+        stride: 8 * 3,
+        pixel_format: PixelFormat::Bgr8 as u32,
+        ..Default::default()
+    };
+    let err = frames
+        .publish(header, |b| Ok(b.put(&[1; 10])?))
+        .unwrap_err();
+    assert!(
+        matches!(
+            err.downcast_ref::<BusError>(),
+            Some(BusError::Incomplete {
+                written: 10,
+                len: 48,
+                ..
+            })
+        ),
+        "{err:#}"
+    );
+    assert!(err.to_string().contains(services::CAMERA), "{err}");
+    assert!(reader.latest().unwrap().is_none());
+    // The refused loan went back: the next, whole frame is sent.
+    frames
+        .publish(header, |b| {
+            b.put(&[2; 20])?;
+            b.fill(3);
+            Ok(())
+        })
+        .unwrap();
+    let frame = reader
+        .latest_timeout(Duration::from_secs(1))
+        .unwrap()
+        .unwrap();
+    assert_eq!(&frame.data()[18..22], &[2, 2, 3, 3]);
+    drop(frame);
+
+    let mut bytes = bus.bytes_publisher("gesticulate/test/bytes", 16).unwrap();
+    let bytes_reader = bus.bytes_subscriber("gesticulate/test/bytes").unwrap();
+    bytes.publish(16, 0, true, |w| w.fill(9)).unwrap();
+    assert_eq!(bytes_reader.receive().unwrap().unwrap().data(), &[9; 16]);
+    let err = bytes
+        .publish(16, 0, true, |w| w.put(&[1; 4]).unwrap())
+        .unwrap_err();
+    assert!(
+        matches!(
+            err,
+            BusError::Incomplete {
+                written: 4,
+                len: 16,
+                ..
+            }
+        ),
+        "{err}"
+    );
+    assert!(bytes_reader.receive().unwrap().is_none());
+}
