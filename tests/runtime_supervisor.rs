@@ -93,7 +93,9 @@ max_restarts = 3
         .expect("skeletons flow");
 
     // SIGKILL the camera: no chance to clean up its shared memory.
-    assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
+    // SAFETY: kill(2) takes plain integers and touches no memory of this process.
+    let killed = unsafe { libc::kill(pid, libc::SIGKILL) };
+    assert_eq!(killed, 0);
     let restarted = wait_for("restarted camera", Duration::from_secs(20));
     assert!(
         !restarted.contains(&format!("pid {pid})")),
