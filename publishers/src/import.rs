@@ -142,6 +142,48 @@ pub enum Problem {
     NoHeader,
     #[error("the header has no column `{column}`")]
     MissingColumn { column: String },
+    #[error("field `{field}`: {value} is implausible ({bound})")]
+    Implausible {
+        field: String,
+        value: f64,
+        bound: &'static str,
+    },
+    #[error("time {t} s does not come after the previous line's {previous} s")]
+    TimeNotIncreasing { t: f64, previous: f64 },
+    #[error("time {t} s is {span} s after the first line's: longer than any recording (at most {MAX_SPAN_S} s)")]
+    TimeSpan { t: f64, span: f64 },
+    #[error("no frames (lines with a tracked joint)")]
+    NoFrames,
+}
+
+/// Longest a recording may last (s): a day. A line whose time lies further from the
+/// first is corrupt, and resampling such a span would make billions of poses.
+pub const MAX_SPAN_S: f64 = 86_400.0;
+/// Largest |coordinate| of a Kinect joint (m): the sensor sees a few metres, and a value
+/// past f32's range would silently become an untracked joint.
+pub const MAX_POSITION_M: f64 = 1e3;
+
+/// The times of a recording's lines, checked as they come: strictly increasing, and
+/// within [`MAX_SPAN_S`] of the first.
+#[derive(Default)]
+struct Times {
+    first: Option<f64>,
+    previous: Option<f64>,
+}
+
+impl Times {
+    fn check(&mut self, p: &LineParser, t: f64) -> Result<f64, ImportError> {
+        if let Some(previous) = self.previous.filter(|&previous| t <= previous) {
+            return Err(p.error(Problem::TimeNotIncreasing { t, previous }));
+        }
+        let first = *self.first.get_or_insert(t);
+        let span = t - first;
+        if span > MAX_SPAN_S {
+            return Err(p.error(Problem::TimeSpan { t, span }));
+        }
+        self.previous = Some(t);
+        Ok(t)
+    }
 }
 
 /// Position of the index of each skeleton joint in `names` (panics only on a bad table).
@@ -177,8 +219,13 @@ impl KinectJoint {
 }
 
 /// Builds frames from (time s, mapped joints) rows: skips frames before tracking starts,
-/// keeps gaps, makes time relative to the first kept frame.
-fn assemble(rows: Vec<(f64, [KinectJoint; SKELETON_JOINTS])>) -> Vec<SkeletonFrame> {
+/// keeps gaps, makes time relative to the first kept frame. No tracked frame at all is an
+/// error at `last_line`.
+fn assemble(
+    rows: Vec<(f64, [KinectJoint; SKELETON_JOINTS])>,
+    file: &str,
+    last_line: usize,
+) -> Result<Vec<SkeletonFrame>, ImportError> {
     let mut frames = Vec::with_capacity(rows.len());
     let mut t0 = None;
     for (t, joints) in rows {
@@ -200,12 +247,22 @@ fn assemble(rows: Vec<(f64, [KinectJoint; SKELETON_JOINTS])>) -> Vec<SkeletonFra
         skeleton.source_time = t as f32;
         frames.push(SkeletonFrame { t, skeleton });
     }
-    frames
+    if frames.is_empty() {
+        return Err(ImportError {
+            file: file.to_string(),
+            line: last_line.max(1),
+            problem: Problem::NoFrames,
+        });
+    }
+    Ok(frames)
 }
 
-/// The lines of a text that are not blank, with their 1-based numbers, `\r` stripped.
+/// The lines of a text that are not blank, with their 1-based numbers, `\r` stripped
+/// (and a byte-order mark before the first).
 fn lines(text: &str) -> impl Iterator<Item = (usize, &str)> {
-    text.lines()
+    text.strip_prefix('\u{feff}')
+        .unwrap_or(text)
+        .lines()
         .enumerate()
         .map(|(i, l)| (i + 1, l.trim_end_matches('\r')))
         .filter(|(_, l)| !l.trim().is_empty())
@@ -265,9 +322,22 @@ impl LineParser<'_> {
     ) -> Result<[f64; 3], ImportError> {
         let mut p = [0.0; 3];
         for (k, v) in p.iter_mut().enumerate() {
-            *v = self.number(texts[k], || format!("{joint}{}", axes[k]), false)?;
+            *v = self.coordinate(texts[k], || format!("{joint}{}", axes[k]))?;
         }
         Ok(p)
+    }
+
+    /// A coordinate (m): a number, NaN (untracked) or within [`MAX_POSITION_M`].
+    fn coordinate(&self, text: &str, field: impl Fn() -> String) -> Result<f64, ImportError> {
+        let v = self.number(text, &field, false)?;
+        if v.abs() > MAX_POSITION_M {
+            return Err(self.error(Problem::Implausible {
+                field: field(),
+                value: v,
+                bound: "a position beyond 1 km of the sensor",
+            }));
+        }
+        Ok(v)
     }
 }
 
@@ -286,12 +356,14 @@ pub fn parse_kinect2_csv(text: &str, file: &str) -> Result<Vec<SkeletonFrame>, I
     const FIELDS: usize = 1 + 4 * 25;
     let index = mapping_indices(&KINECT2_JOINTS, &KINECT2_MAPPING);
     let mut rows = Vec::new();
+    let (mut times, mut last_line) = (Times::default(), 0);
     for (line, l) in lines(text) {
         let p = LineParser { file, line };
+        last_line = line;
         let l = l.trim_end();
         let fields: Vec<&str> = l.strip_suffix(',').unwrap_or(l).split(',').collect();
         p.fields(fields.len(), FIELDS)?;
-        let t = p.number(fields[0], || "timestamp".into(), true)? * 1e-7;
+        let t = times.check(&p, p.number(fields[0], || "timestamp".into(), true)? * 1e-7)?;
         // Every joint is checked, mapped or not: a corrupt line is corrupt.
         let mut all = [KinectJoint::new([0.0; 3], 0.0); 25];
         for (k, (joint, name)) in all.iter_mut().zip(KINECT2_JOINTS).enumerate() {
@@ -315,7 +387,7 @@ pub fn parse_kinect2_csv(text: &str, file: &str) -> Result<Vec<SkeletonFrame>, I
     if rows.is_empty() {
         return Err(empty_error(file));
     }
-    Ok(assemble(rows))
+    assemble(rows, file, last_line)
 }
 
 /// Kinect v2 TSV (`krajjat/`): `key<TAB>value` metadata lines, then a header line
@@ -356,20 +428,22 @@ pub fn parse_kinect2_tsv(text: &str, file: &str) -> Result<Vec<SkeletonFrame>, I
     }
     let mut rows = Vec::new();
     let mut values = Vec::with_capacity(columns.len());
+    let (mut times, mut last_line) = (Times::default(), header_line);
     for (line, l) in it {
         let p = LineParser { file, line };
+        last_line = line;
         let fields: Vec<&str> = l.split('\t').collect();
         p.fields(fields.len(), columns.len())?;
-        let t = p.number(fields[0], || "Timestamp".into(), true)?;
+        let t = times.check(&p, p.number(fields[0], || "Timestamp".into(), true)?)?;
         // Every column is checked, mapped or not: a corrupt line is corrupt.
         values.clear();
         for (text, column) in fields.iter().zip(&columns).skip(1) {
-            values.push(p.number(text, || column.to_string(), false)?);
+            values.push(p.coordinate(text, || column.to_string())?);
         }
         let joints = index.map(|cols| KinectJoint::new(cols.map(|c| values[c - 1]), 1.0));
         rows.push((t, joints));
     }
-    Ok(assemble(rows))
+    assemble(rows, file, last_line)
 }
 
 /// Kinect v1 MSRC-12 (`msrc12-beat/`): space separated; a line is the timestamp in
@@ -379,11 +453,13 @@ pub fn parse_msrc12(text: &str, file: &str) -> Result<Vec<SkeletonFrame>, Import
     const FIELDS: usize = 1 + 4 * 20;
     let index = mapping_indices(&KINECT1_JOINTS, &KINECT1_MAPPING);
     let mut rows = Vec::new();
+    let (mut times, mut last_line) = (Times::default(), 0);
     for (line, l) in lines(text) {
         let p = LineParser { file, line };
+        last_line = line;
         let fields: Vec<&str> = l.split_whitespace().collect();
         p.fields(fields.len(), FIELDS)?;
-        let t = p.number(fields[0], || "timestamp".into(), true)? * 1e-6;
+        let t = times.check(&p, p.number(fields[0], || "timestamp".into(), true)? * 1e-6)?;
         let mut all = [KinectJoint::new([0.0; 3], 0.0); 20];
         for (k, (joint, name)) in all.iter_mut().zip(KINECT1_JOINTS).enumerate() {
             let f = &fields[1 + 4 * k..5 + 4 * k];
@@ -397,7 +473,7 @@ pub fn parse_msrc12(text: &str, file: &str) -> Result<Vec<SkeletonFrame>, Import
     if rows.is_empty() {
         return Err(empty_error(file));
     }
-    Ok(assemble(rows))
+    assemble(rows, file, last_line)
 }
 
 #[cfg(test)]
@@ -496,21 +572,22 @@ mod tests {
     #[test]
     fn malformed_lines_name_file_and_line() {
         let good = v2_line(0, false);
+        let (next, third) = (v2_line(1000, false), v2_line(2000, false));
         let cases = [
             (String::new(), 1, "empty file"),
-            (format!("{good}\n{}", &good[..good.len() / 2]), 2, "fields"),
+            (format!("{good}\n{}", &next[..next.len() / 2]), 2, "fields"),
             (
-                format!("{good}\n{good}\n{}", good.replacen(",0.6,", ",x0.6,", 1)),
+                format!("{good}\n{next}\n{}", third.replacen(",0.6,", ",x0.6,", 1)),
                 3,
                 "is not a number",
             ),
             (
-                format!("{good}\n{}", good.replacen(",2,", ",7,", 1)),
+                format!("{good}\n{}", next.replacen(",2,", ",7,", 1)),
                 2,
                 "tracking state",
             ),
             (
-                format!("{good}\n{}", good.replacen("0,", "inf,", 1)),
+                format!("{good}\n{}", next.replacen(",0.6,", ",inf,", 1)),
                 2,
                 "not finite",
             ),
@@ -532,6 +609,76 @@ mod tests {
                 expected: 81
             }
         );
+    }
+
+    #[test]
+    fn times_must_increase_within_a_day_and_a_file_needs_frames() {
+        let cases = [
+            (
+                vec![v2_line(10, false), v2_line(5, false)],
+                2,
+                "does not come after",
+            ),
+            (
+                vec![v2_line(10, false), v2_line(10, false)],
+                2,
+                "does not come after",
+            ),
+            (
+                vec![v2_line(10, false), v2_line(u64::MAX, false)],
+                2,
+                "longer than any recording",
+            ),
+            (
+                vec![v2_line(10, true)
+                    .replace(",2,", ",0,")
+                    .replace(",1,", ",0,")],
+                1,
+                "no frames",
+            ),
+            (
+                vec![v2_line(10, false).replacen(",0.6,", ",3.5e38,", 1)],
+                1,
+                "implausible",
+            ),
+        ];
+        for (lines, line, what) in cases {
+            let e = parse_kinect2_csv(&lines.join("\n"), "t.csv").unwrap_err();
+            let msg = e.to_string();
+            assert!(
+                e.line == line && msg.starts_with("t.csv:") && msg.contains(what),
+                "{msg}"
+            );
+        }
+        // A header-only TSV and MSRC-12 lines going back in time.
+        let e = parse_kinect2_tsv(&tsv_header(), "h.tsv").unwrap_err();
+        assert_eq!((e.line, e.problem), (1, Problem::NoFrames));
+        let row = |t: u64| format!("{t}{}", " 0.1 0.2 2.0 1".repeat(20));
+        let e = parse_msrc12(&[row(33), row(0)].join("\n"), "m.csv").unwrap_err();
+        assert!(
+            matches!(e.problem, Problem::TimeNotIncreasing { .. }),
+            "{e}"
+        );
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_skipped() {
+        let text = format!(
+            "\u{feff}{}\n{}\n",
+            v2_line(89810293609, false),
+            v2_line(89810626942, false)
+        );
+        assert_eq!(parse_kinect2_csv(&text, "b.csv").unwrap().len(), 2);
+    }
+
+    fn tsv_header() -> String {
+        let mut header = vec!["Timestamp".to_string()];
+        for j in KINECT2_MAPPING {
+            for a in ["X", "Y", "Z"] {
+                header.push(format!("{j}_{a}"));
+            }
+        }
+        header.join("\t")
     }
 
     proptest::proptest! {

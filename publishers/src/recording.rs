@@ -65,6 +65,8 @@ pub enum RecordingError {
     UnknownFormat { file: String },
     #[error("{file}: not an MCAP file (no MCAP magic number at its start)")]
     NotMcap { file: String },
+    #[error("{file}: no frames (a header and nothing after it)")]
+    NoFrames { file: String },
     #[error(transparent)]
     Mcap(#[from] McapIoError),
     #[error(transparent)]
@@ -80,7 +82,8 @@ impl RecordingError {
             RecordingError::Csv(e) => e.line(),
             RecordingError::Import(e) => Some(e.line),
             RecordingError::Empty { .. } | RecordingError::UnknownFormat { .. } => Some(1),
-            RecordingError::Read { .. }
+            RecordingError::NoFrames { .. }
+            | RecordingError::Read { .. }
             | RecordingError::NotMcap { .. }
             | RecordingError::Mcap(_) => None,
         }
@@ -93,6 +96,7 @@ pub fn parse_recording(
     file: &str,
     format: Option<Format>,
 ) -> Result<Vec<SkeletonFrame>, RecordingError> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     if text.trim().is_empty() && format != Some(Format::SkeletonCsv) {
         return Err(RecordingError::Empty { file: file.into() });
     }
@@ -101,13 +105,17 @@ pub fn parse_recording(
         None => Format::detect(text)
             .ok_or_else(|| RecordingError::UnknownFormat { file: file.into() })?,
     };
-    Ok(match format {
+    let frames = match format {
         Format::SkeletonCsv => crate::csv::read_rows(text.as_bytes(), file)?,
         Format::Kinect2Csv => import::parse_kinect2_csv(text, file)?,
         Format::Kinect2Tsv => import::parse_kinect2_tsv(text, file)?,
         Format::Msrc12 => import::parse_msrc12(text, file)?,
         Format::Mcap => return Err(RecordingError::NotMcap { file: file.into() }),
-    })
+    };
+    if frames.is_empty() {
+        return Err(RecordingError::NoFrames { file: file.into() });
+    }
+    Ok(frames)
 }
 
 /// Loads a recording file in any of the formats; detects the format when `None`.
@@ -184,6 +192,10 @@ mod tests {
         assert_eq!(e.line(), Some(1));
         let e = parse_recording("hello", "h.txt", None).unwrap_err();
         assert!(matches!(e, RecordingError::UnknownFormat { .. }));
+        // A header alone is no recording; a byte-order mark before it is skipped.
+        let header = format!("\u{feff}{}\n", crate::csv::skeleton_csv_header());
+        let e = parse_recording(&header, "h.csv", None).unwrap_err();
+        assert!(matches!(e, RecordingError::NoFrames { .. }), "{e}");
     }
 
     #[test]

@@ -73,7 +73,24 @@ pub enum CsvProblem {
     NotANumber { column: String, text: String },
     #[error("column `{column}`: {value} is not finite")]
     NotFinite { column: String, value: f64 },
+    #[error("column `{column}`: {value} is implausible ({bound})")]
+    Implausible {
+        column: String,
+        value: f64,
+        bound: &'static str,
+    },
+    #[error("time {t} s does not come after the previous line's {previous} s")]
+    TimeNotIncreasing { t: f64, previous: f64 },
 }
+
+/// Largest |t| of a row (s): a recording is far shorter than this; a larger time is a
+/// corrupt line, which resampling would turn into billions of poses.
+pub const MAX_TIME_S: f64 = 1e7;
+/// Largest |coordinate| of a skeleton joint (m): sensors see a few metres, and a value
+/// past f32's range would silently become an untracked joint.
+pub const MAX_POSITION_M: f64 = 1e3;
+/// Largest |joint value| of a pose (rad): Pepper's joints move within +-2.1 rad.
+pub const MAX_JOINT_RAD: f64 = 10.0;
 
 /// A row type of one of the two formats: its columns and its conversion to numbers.
 pub trait CsvRow: Sized {
@@ -87,6 +104,15 @@ pub trait CsvRow: Sized {
     fn allows_nan(i: usize) -> bool {
         i > 0
     }
+    /// The largest magnitude a value of column `i` may have, and why (`t` first).
+    fn bound(i: usize) -> (f64, &'static str) {
+        match i {
+            0 => (MAX_TIME_S, "a time beyond 1e7 s"),
+            _ => Self::value_bound(),
+        }
+    }
+    /// The largest magnitude of a value that is not `t`, and why.
+    fn value_bound() -> (f64, &'static str);
 }
 
 impl CsvRow for SkeletonFrame {
@@ -114,6 +140,10 @@ impl CsvRow for SkeletonFrame {
             t: values[0],
             skeleton,
         }
+    }
+
+    fn value_bound() -> (f64, &'static str) {
+        (MAX_POSITION_M, "a position beyond 1 km of the sensor")
     }
 
     fn to_values(&self, out: &mut Vec<f64>) {
@@ -145,6 +175,10 @@ impl CsvRow for PoseFrame {
         }
     }
 
+    fn value_bound() -> (f64, &'static str) {
+        (MAX_JOINT_RAD, "a joint angle beyond 10 rad")
+    }
+
     fn to_values(&self, out: &mut Vec<f64>) {
         out.push(self.t);
         out.extend(self.joints.iter().map(|&v| v as f64));
@@ -161,8 +195,13 @@ pub struct CsvReader<R, T> {
     values: Vec<f64>,
     header_read: bool,
     failed: bool,
+    /// The previous row's time, which the next must exceed.
+    previous_t: Option<f64>,
     _row: PhantomData<T>,
 }
+
+/// UTF-8's byte-order mark, which some editors put at the start of a text file.
+const BOM: &str = "\u{feff}";
 
 impl<R: BufRead, T: CsvRow> CsvReader<R, T> {
     /// A reader over `reader`; `file` names it in errors.
@@ -176,6 +215,7 @@ impl<R: BufRead, T: CsvRow> CsvReader<R, T> {
             values: Vec::with_capacity(64),
             header_read: false,
             failed: false,
+            previous_t: None,
             _row: PhantomData,
         }
     }
@@ -205,7 +245,12 @@ impl<R: BufRead, T: CsvRow> CsvReader<R, T> {
             }
             self.line_no += 1;
             // Invalid UTF-8 becomes replacement characters, which then fail as text.
-            self.line.push_str(&String::from_utf8_lossy(&bytes));
+            let text = String::from_utf8_lossy(&bytes);
+            let text = match self.line_no {
+                1 => text.strip_prefix(BOM).unwrap_or(&text),
+                _ => &text,
+            };
+            self.line.push_str(text);
             if !self.line.trim().is_empty() {
                 return Ok(Some(()));
             }
@@ -252,8 +297,21 @@ impl<R: BufRead, T: CsvRow> CsvReader<R, T> {
                     value,
                 }));
             }
+            let (bound, reason) = T::bound(i);
+            if value.abs() > bound {
+                return Err(self.parse_error(CsvProblem::Implausible {
+                    column: self.columns[i].clone(),
+                    value,
+                    bound: reason,
+                }));
+            }
             self.values.push(value);
         }
+        let t = self.values[0];
+        if let Some(previous) = self.previous_t.filter(|&p| t <= p) {
+            return Err(self.parse_error(CsvProblem::TimeNotIncreasing { t, previous }));
+        }
+        self.previous_t = Some(t);
         Ok(T::from_values(&self.values))
     }
 
@@ -548,6 +606,55 @@ mod tests {
         let (line, p, _) = error_of::<PoseFrame>(&format!("{header}\nnan{}", &row[3..]));
         assert_eq!(line, 2);
         assert!(matches!(p, CsvProblem::NotFinite { .. }));
+    }
+
+    #[test]
+    fn implausible_values_and_times_that_do_not_increase_name_line_and_column() {
+        let header = skeleton_csv_header();
+        let row = |t: &str, v: &str| format!("{t},{v}{}", ",1".repeat(44));
+        let text = format!("{header}\n{}\n{}\n", row("0", "1"), row("0.1", "3.5e38"));
+        let (line, p, msg) = error_of::<SkeletonFrame>(&text);
+        assert_eq!(line, 3, "{msg}");
+        assert!(
+            matches!(p, CsvProblem::Implausible { ref column, .. } if column == "head_x"),
+            "{msg}"
+        );
+        // inf is refused the same way, nan stays an untracked joint.
+        let text = format!("{header}\n{}\n", row("0", "inf"));
+        assert!(matches!(
+            error_of::<SkeletonFrame>(&text).1,
+            CsvProblem::NotFinite { .. }
+        ));
+        let text = format!("{header}\n{}\n", row("0", "nan"));
+        let rows: Vec<SkeletonFrame> = read_rows(text.as_bytes(), "x.csv").unwrap();
+        assert_eq!(rows[0].skeleton.joint(SkeletonJoint::Head), None);
+        for times in [["0.5", "0.5"], ["0.5", "0.2"]] {
+            let text = format!("{header}\n{}\n{}\n", row(times[0], "1"), row(times[1], "1"));
+            let (line, p, _) = error_of::<SkeletonFrame>(&text);
+            assert_eq!(line, 3);
+            assert!(matches!(p, CsvProblem::TimeNotIncreasing { .. }));
+        }
+        let text = format!("{header}\n{}\n", row("1.8e19", "1"));
+        assert!(matches!(
+            error_of::<SkeletonFrame>(&text).1,
+            CsvProblem::Implausible { .. }
+        ));
+        let text = format!("{}\n0,{}\n", pose_csv_header(), ["1e30"; 14].join(","));
+        assert!(matches!(
+            error_of::<PoseFrame>(&text).1,
+            CsvProblem::Implausible { .. }
+        ));
+    }
+
+    #[test]
+    fn a_byte_order_mark_is_skipped() {
+        let text = format!(
+            "\u{feff}{}\n0.5,{}\n",
+            pose_csv_header(),
+            ["0.5"; 14].join(",")
+        );
+        let rows: Vec<PoseFrame> = read_rows(text.as_bytes(), "m").unwrap();
+        assert_eq!(rows.len(), 1);
     }
 
     #[test]

@@ -20,13 +20,17 @@
 use std::borrow::Cow;
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
-use std::io::{BufReader, BufWriter};
+use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 
 use serde_json::Value;
 
 use crate::bus::Message;
 use crate::json::JsonMessage;
+
+pub use framing::{check_framing, FramingError, FramingProblem};
+
+mod framing;
 
 /// What failed reading or writing a recording, and which file.
 #[derive(Debug, thiserror::Error)]
@@ -46,7 +50,7 @@ pub enum McapIoError {
         path: PathBuf,
         cause: mcap::McapError,
     },
-    #[error("cannot read `{path}` as MCAP: {cause}")]
+    #[error("cannot read `{path}` as MCAP: {}", error_chain(cause))]
     Read {
         path: PathBuf,
         cause: mcap::McapError,
@@ -84,6 +88,25 @@ pub enum McapIoError {
         channel: String,
         has: String,
     },
+    /// The file's record framing is broken: checked before the `mcap` crate sees it.
+    #[error("`{path}` is not valid MCAP: at byte {}: {}", .error.offset, .error.problem)]
+    Framing { path: PathBuf, error: FramingError },
+    /// The `mcap` crate panicked on the file (a bug of that crate, caught at the boundary).
+    #[error("`{path}`: the MCAP reader failed on this file ({message})")]
+    ReaderPanic { path: PathBuf, message: String },
+}
+
+/// An error and its sources, `: `-separated: the `mcap` crate's errors keep their detail
+/// (binrw's "expected 4 bytes at 0x2a") in their source, which a field does not show.
+fn error_chain(error: &dyn std::error::Error) -> String {
+    let mut text = error.to_string();
+    let mut source = error.source();
+    while let Some(e) = source {
+        text.push_str(": ");
+        text.push_str(&e.to_string());
+        source = e.source();
+    }
+    text
 }
 
 /// Whether the file at `path` starts with MCAP's magic number (only that much is read).
@@ -289,14 +312,52 @@ pub struct RecordedMessage {
     pub json: Value,
 }
 
-/// Every message of a recording, in file order (the order they were received).
-pub fn read_messages(path: &Path) -> Result<Vec<RecordedMessage>, McapIoError> {
-    let file = File::open(path).map_err(|cause| McapIoError::Open {
+/// Reads `path` whole and checks its framing ([`check_framing`]) before the `mcap` crate
+/// sees a byte of it.
+fn read_checked(path: &Path) -> Result<Vec<u8>, McapIoError> {
+    let bytes = std::fs::read(path).map_err(|cause| McapIoError::Open {
         path: path.to_path_buf(),
         cause,
     })?;
+    check_framing(&bytes).map_err(|error| McapIoError::Framing {
+        path: path.to_path_buf(),
+        error,
+    })?;
+    Ok(bytes)
+}
+
+/// Runs `read` (a use of the `mcap` crate on `path`'s bytes) and turns a panic inside it
+/// into an error naming the file: the last resort behind [`check_framing`].
+fn catching_panics<T>(
+    path: &Path,
+    read: impl FnOnce() -> Result<T, McapIoError>,
+) -> Result<T, McapIoError> {
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(read)).unwrap_or_else(|panic| {
+        Err(McapIoError::ReaderPanic {
+            path: path.to_path_buf(),
+            message: panic_message(panic.as_ref()),
+        })
+    })
+}
+
+/// The text of a panic's payload (a `&str` or a `String`, as `panic!` makes them).
+pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
+    payload
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| payload.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic without a message".into())
+}
+
+/// Every message of a recording, in file order (the order they were received).
+pub fn read_messages(path: &Path) -> Result<Vec<RecordedMessage>, McapIoError> {
+    let bytes = read_checked(path)?;
+    catching_panics(path, || decode_messages(&bytes, path))
+}
+
+fn decode_messages(bytes: &[u8], path: &Path) -> Result<Vec<RecordedMessage>, McapIoError> {
     let mut out = Vec::new();
-    for message in mcap::io::MessageReader::new(BufReader::new(file)) {
+    for message in mcap::io::MessageReader::new(std::io::Cursor::new(bytes)) {
         let message = message.map_err(|cause| match cause {
             mcap::McapError::UnsupportedCompression(compression) => McapIoError::Compressed {
                 path: path.to_path_buf(),
@@ -360,15 +421,16 @@ pub fn timed<T: JsonMessage + Message>(
 /// The channels of a recording with their schema names and message counts, from its
 /// summary (what `mcap info` shows).
 pub fn read_channels(path: &Path) -> Result<Vec<(String, String, u64)>, McapIoError> {
-    let bytes = std::fs::read(path).map_err(|cause| McapIoError::Open {
-        path: path.to_path_buf(),
-        cause,
-    })?;
+    let bytes = read_checked(path)?;
+    catching_panics(path, || summary_channels(&bytes, path))
+}
+
+fn summary_channels(bytes: &[u8], path: &Path) -> Result<Vec<(String, String, u64)>, McapIoError> {
     let read_error = |cause| McapIoError::Read {
         path: path.to_path_buf(),
         cause,
     };
-    let summary = mcap::read::Summary::read(&bytes)
+    let summary = mcap::read::Summary::read(bytes)
         .map_err(read_error)?
         .ok_or_else(|| McapIoError::NoSummary {
             path: path.to_path_buf(),
@@ -490,9 +552,49 @@ mod tests {
         std::fs::write(&path, b"hello, not mcap").unwrap();
         let e = read_messages(&path).unwrap_err().to_string();
         assert!(e.contains("not.mcap"), "{e}");
+        let e = read_channels(&path).unwrap_err().to_string();
+        assert!(e.contains("not.mcap") && e.contains("at byte 0"), "{e}");
         let e = read_messages(&dir.path().join("missing.mcap"))
             .unwrap_err()
             .to_string();
         assert!(e.contains("missing.mcap"), "{e}");
+    }
+
+    #[test]
+    fn a_record_length_past_the_end_is_an_error_naming_file_and_offset() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("r.mcap");
+        let mut w = McapWriter::create(&path).unwrap();
+        w.write_message(services::POSE.name, &Pose::default(), 1)
+            .unwrap();
+        w.finish().unwrap();
+        let good = std::fs::read(&path).unwrap();
+        // Every record's length field (top level and in the chunk) in turn, set huge.
+        let chunk_at = 8 + 9 + u64::from_le_bytes(good[9..17].try_into().unwrap()) as usize;
+        assert_eq!(good[chunk_at], 0x06, "a chunk follows the header");
+        let inner_at = chunk_at + 9 + 16 + 8 + 4 + 4 + 8;
+        for at in [9, chunk_at + 1, inner_at + 1] {
+            for huge in [u64::MAX, 1 << 63, 1 << 40, 1 << 32] {
+                let mut bytes = good.clone();
+                bytes[at..at + 8].copy_from_slice(&huge.to_le_bytes());
+                std::fs::write(&path, &bytes).unwrap();
+                let e = read_messages(&path).unwrap_err().to_string();
+                assert!(
+                    e.contains("r.mcap") && e.contains(&format!("at byte {}", at - 1)),
+                    "{e}"
+                );
+                assert!(read_channels(&path).is_err());
+            }
+        }
+    }
+
+    #[test]
+    fn a_panic_of_the_reader_is_an_error_naming_the_file() {
+        let e = catching_panics(Path::new("p.mcap"), || -> Result<(), McapIoError> {
+            panic!("range start index 7 out of range")
+        })
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("p.mcap") && e.contains("out of range"), "{e}");
     }
 }
