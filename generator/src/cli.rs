@@ -241,7 +241,8 @@ pub fn dataset(args: DatasetArgs) -> anyhow::Result<()> {
     for input in &args.input {
         let (poses, format) = load_poses(input, args.format)
             .with_context(|| format!("cannot load {}", input.display()))?;
-        data.add(&input.display().to_string(), &format, &poses, &options);
+        data.add(&input.display().to_string(), &format, &poses, &options)
+            .with_context(|| format!("cannot cut {} into units", input.display()))?;
         let s = data.sources.last().expect("just added");
         eprintln!(
             "{}: {} frames ({} tracked, {} segments, {:.1} s) -> {} training, {} held-out units",
@@ -436,8 +437,11 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     )
     .with_context(|| format!("cannot write {}", args.output.display()))?;
     let _ = std::fs::remove_file(&checkpoint);
-    // The model as written must compute what the trainer computes.
-    let worst = check_export(&gan, &args.output)?;
+    // The model as written must compute what the trainer computes, in finite values; a
+    // model that does not is not left behind.
+    let worst = check_export(&gan, &args.output).inspect_err(|_| {
+        let _ = std::fs::remove_file(&args.output);
+    })?;
     eprintln!(
         "wrote {} (reloaded with tract: largest difference from the trainer {worst:.2e} rad)",
         args.output.display()
@@ -494,6 +498,12 @@ pub fn check_export(gan: &Gan, path: &Path) -> anyhow::Result<f32> {
     let (count, seed) = (64, 12345);
     let from_tract = generator.generate(count, seed)?;
     let from_trainer = gan.generate(count, seed);
+    if let Some(v) = from_trainer.iter().find(|v| !v.is_finite()) {
+        bail!(
+            "{}: training diverged: the trained generator outputs {v}; no model written",
+            path.display()
+        );
+    }
     let worst = from_tract
         .iter()
         .flat_map(|u| u.poses.iter().flatten())

@@ -73,6 +73,17 @@ impl Default for DatasetOptions {
     }
 }
 
+/// Most poses one recording may resample to: 2 million, a day at the default 15 Hz
+/// (112 MB of poses). A span past it is a corrupt time, not a recording.
+pub const MAX_RESAMPLED_POSES: f64 = 2e6;
+
+/// Why a recording cannot be cut into units.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CutError {
+    #[error("its tracked frames span {span_s} s, which at {rate} poses/s would be more than {MAX_RESAMPLED_POSES} poses (a corrupt time?)")]
+    TooManyPoses { span_s: f64, rate: f64 },
+}
+
 /// Why options are unusable.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum OptionsError {
@@ -240,18 +251,21 @@ pub fn mirror_unit(unit: &UnitValues) -> UnitValues {
 }
 
 /// Cuts one recording into units. `hold_out_whole` sends all of it to the held-out set.
+///
+/// The number of poses resampled is counted from the segments' spans before any is
+/// made: more than [`MAX_RESAMPLED_POSES`] is an error, not an allocation.
 pub fn cut_recording(
     poses: &[TimedPose],
     options: &DatasetOptions,
     hold_out_whole: bool,
-) -> RecordingUnits {
+) -> Result<RecordingUnits, CutError> {
     let mut result = RecordingUnits {
         frames: poses.len(),
         tracked_frames: poses.iter().filter(|p| p.joints.is_some()).count(),
         ..Default::default()
     };
     let (Some(first), Some(last)) = (poses.first(), poses.last()) else {
-        return result;
+        return Ok(result);
     };
     result.duration_s = last.t - first.t;
     let max_gap = options
@@ -263,6 +277,18 @@ pub fn cut_recording(
     result.cut_s = cut_time.map(|c| c - first.t);
     let segs = segments(poses, max_gap);
     result.segments = segs.len();
+    let span_s: f64 = segs
+        .iter()
+        .map(|seg| poses[seg.end - 1].t - poses[seg.start].t)
+        .sum();
+    let resampled = span_s * options.pose_rate + segs.len() as f64;
+    // NaN (a NaN time) is refused too.
+    if resampled.is_nan() || resampled > MAX_RESAMPLED_POSES {
+        return Err(CutError::TooManyPoses {
+            span_s,
+            rate: options.pose_rate,
+        });
+    }
     for seg in segs {
         let frames = &poses[seg];
         let (from, to) = (frames[0].t, frames[frames.len() - 1].t);
@@ -294,7 +320,7 @@ pub fn cut_recording(
             set.extend(mirrored);
         }
     }
-    result
+    Ok(result)
 }
 
 /// One source recording as the sidecar names it.
@@ -348,9 +374,15 @@ pub struct Dataset {
 
 impl Dataset {
     /// Adds one recording's units.
-    pub fn add(&mut self, path: &str, format: &str, poses: &[TimedPose], options: &DatasetOptions) {
+    pub fn add(
+        &mut self,
+        path: &str,
+        format: &str,
+        poses: &[TimedPose],
+        options: &DatasetOptions,
+    ) -> Result<(), CutError> {
         let whole = options.holds_out(path);
-        let units = cut_recording(poses, options, whole);
+        let units = cut_recording(poses, options, whole)?;
         self.sources.push(SourceInfo {
             path: path.to_string(),
             format: format.to_string(),
@@ -365,6 +397,7 @@ impl Dataset {
         });
         self.train.extend(units.train);
         self.holdout.extend(units.holdout);
+        Ok(())
     }
 
     fn sidecar(
@@ -444,7 +477,17 @@ pub enum UnitsFileError {
     Shape { path: PathBuf, shape: Vec<usize> },
     #[error("{path}: unit {unit} holds a value that is not finite")]
     NotFinite { path: PathBuf, unit: usize },
+    #[error("{path}: unit {unit} holds {value}, not a joint value (at most {MAX_UNIT_VALUE} rad)")]
+    Implausible {
+        path: PathBuf,
+        unit: usize,
+        value: f32,
+    },
 }
+
+/// Largest |value| of a unit (rad): Pepper's joints move within +-2.1 rad, hands 0..1; a
+/// value near f32::MAX trains a model whose every output is infinite.
+pub const MAX_UNIT_VALUE: f32 = 10.0;
 
 /// Reads a units `.npy` (`[N, 4, 14]` or `[N, 56]`) as flat values `[N * 56]`.
 pub fn read_units(path: &Path) -> Result<Vec<f32>, UnitsFileError> {
@@ -460,6 +503,13 @@ pub fn read_units(path: &Path) -> Result<Vec<f32>, UnitsFileError> {
         return Err(UnitsFileError::NotFinite {
             path: path.to_owned(),
             unit: i / UNIT_VALUES,
+        });
+    }
+    if let Some(i) = array.data.iter().position(|v| v.abs() > MAX_UNIT_VALUE) {
+        return Err(UnitsFileError::Implausible {
+            path: path.to_owned(),
+            unit: i / UNIT_VALUES,
+            value: array.data[i],
         });
     }
     Ok(array.data)
@@ -497,7 +547,7 @@ mod tests {
             stride: 4,
             ..Default::default()
         };
-        let units = cut_recording(&poses, &opts, false);
+        let units = cut_recording(&poses, &opts, false).unwrap();
         assert_eq!(units.segments, 1);
         // 41 poses at 20 Hz over 2 s -> 10 non-overlapping units.
         assert_eq!(units.train.len(), 10);
@@ -527,7 +577,7 @@ mod tests {
             stride: 1,
             ..Default::default()
         };
-        let units = cut_recording(&poses, &opts, false);
+        let units = cut_recording(&poses, &opts, false).unwrap();
         assert_eq!(units.segments, 3);
         for unit in &units.train {
             let (first, last) = (unit[0], unit[(UNIT_POSES - 1) * PEPPER_JOINTS]);
@@ -556,7 +606,7 @@ mod tests {
             holdout_fraction: 0.2,
             ..Default::default()
         };
-        let units = cut_recording(&poses, &opts, false);
+        let units = cut_recording(&poses, &opts, false).unwrap();
         assert_eq!(units.cut_s, Some(8.0));
         let last_train = units
             .train
@@ -580,15 +630,58 @@ mod tests {
             ..Default::default()
         };
         let mut data = Dataset::default();
-        data.add("/data/person1.csv", "pose-csv", &poses, &opts);
-        data.add("/data/person2_talk.csv", "pose-csv", &poses, &opts);
-        data.add("laban/Ges06_chickenwing.csv", "kinect2-csv", &poses, &opts);
+        data.add("/data/person1.csv", "pose-csv", &poses, &opts)
+            .unwrap();
+        data.add("/data/person2_talk.csv", "pose-csv", &poses, &opts)
+            .unwrap();
+        data.add("laban/Ges06_chickenwing.csv", "kinect2-csv", &poses, &opts)
+            .unwrap();
         // 31 poses, stride 4 -> 7 units, mirrored -> 14 per recording.
         assert_eq!(data.train.len(), 14);
         assert_eq!(data.holdout.len(), 28);
         assert!(data.sources[1].held_out_whole && data.sources[2].held_out_whole);
         assert_eq!(data.train[7], mirror_unit(&data.train[0]));
         assert_eq!(mirror_unit(&mirror_unit(&data.train[3])), data.train[3]);
+    }
+
+    #[test]
+    fn a_corrupt_time_is_an_error_not_an_allocation() {
+        // Half the lines at u64::MAX ticks: the span the resampler would fill is huge.
+        let mut poses = ramp(30.0, 1.0);
+        for (i, p) in poses.iter_mut().enumerate() {
+            if i % 2 == 1 {
+                p.t = u64::MAX as f64 * 1e-7;
+            }
+        }
+        let opts = DatasetOptions {
+            max_gap: Some(f64::INFINITY),
+            ..Default::default()
+        };
+        let e = cut_recording(&poses, &opts, false).unwrap_err();
+        assert!(matches!(e, CutError::TooManyPoses { .. }), "{e}");
+        let mut data = Dataset::default();
+        assert!(data.add("k.csv", "kinect2-csv", &poses, &opts).is_err());
+    }
+
+    #[test]
+    fn units_file_values_must_be_joint_values() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("u.npy");
+        let mut unit = [0.1; UNIT_VALUES];
+        unit[7] = f32::MAX / 2.0;
+        write_units(&path, &[unit, [0.2; UNIT_VALUES]]).unwrap();
+        let e = read_units(&path).unwrap_err();
+        assert!(
+            matches!(e, UnitsFileError::Implausible { unit: 0, .. }),
+            "{e}"
+        );
+        unit[7] = f32::NAN;
+        write_units(&path, &[[0.2; UNIT_VALUES], unit]).unwrap();
+        let e = read_units(&path).unwrap_err();
+        assert!(
+            matches!(e, UnitsFileError::NotFinite { unit: 1, .. }),
+            "{e}"
+        );
     }
 
     #[test]

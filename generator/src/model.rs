@@ -44,9 +44,10 @@ pub fn default_model_path() -> PathBuf {
 /// Why a model could not be loaded or run.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelError {
-    /// The file is missing, unreadable, not ONNX, or tract cannot prepare it.
+    /// The file is missing, unreadable, not ONNX, or tract cannot prepare it. Shown in
+    /// the message, so not also a `source` (which `{:#}` would print a second time).
     #[error("model {0}")]
-    File(#[from] gesticulate_onnx::OnnxFileError),
+    File(gesticulate_onnx::OnnxFileError),
     #[error(
         "model {path}: wrong input: {found}; the contract is one float32 input [batch, {NOISE_DIM}]"
     )]
@@ -57,7 +58,25 @@ pub enum ModelError {
     WrongOutput { path: PathBuf, found: String },
     #[error("model {path}: run failed: {reason}")]
     Run { path: PathBuf, reason: String },
+    /// The model computed a value that is not finite: no such unit is ever served.
+    #[error("model {path}: unit {unit} of seed {seed} holds {value}, not a finite joint value (is a weight or its scale NaN or infinite?)")]
+    NotFinite {
+        path: PathBuf,
+        seed: u64,
+        unit: usize,
+        value: f32,
+    },
 }
+
+impl From<gesticulate_onnx::OnnxFileError> for ModelError {
+    fn from(e: gesticulate_onnx::OnnxFileError) -> Self {
+        ModelError::File(e)
+    }
+}
+
+/// Units the model computes at load, to refuse one whose outputs are not finite before
+/// it serves anything.
+const PROBE_UNITS: usize = 16;
 
 /// A loaded, optimised generator.
 pub struct Generator {
@@ -70,9 +89,19 @@ pub struct Generator {
 }
 
 impl Generator {
-    /// Loads and optimises the model at `path`, checking it meets the contract.
+    /// Loads and optimises the model at `path`, checking it meets the contract and that
+    /// a probe batch of its units is finite. A panic inside tract is an error naming the
+    /// file.
     pub fn load(path: impl AsRef<Path>) -> Result<Self, ModelError> {
         let path = path.as_ref().to_path_buf();
+        let mut generator = gesticulate_onnx::catching_panics(&path, "preparing it", || {
+            Self::prepare(path.clone())
+        })?;
+        generator.generate(PROBE_UNITS, 0)?;
+        Ok(generator)
+    }
+
+    fn prepare(path: PathBuf) -> Result<Self, ModelError> {
         let prepare = |e| ModelError::File(gesticulate_onnx::OnnxFileError::prepare(&path, e));
         let mut model = gesticulate_onnx::read_model(&path)?;
         let wrong_input = |found: String| ModelError::WrongInput {
@@ -162,8 +191,9 @@ impl Generator {
     pub fn generate_into(&mut self, seed: u64, out: &mut [Unit]) -> Result<(), ModelError> {
         let mut rng = ChaCha8Rng::seed_from_u64(seed);
         let max_rows = self.inputs.last().map(|(r, _)| *r).unwrap_or(1);
-        for chunk in out.chunks_mut(self.fixed_batch.unwrap_or(max_rows)) {
-            self.run_chunk(&mut rng, chunk)?;
+        let rows = self.fixed_batch.unwrap_or(max_rows);
+        for (k, chunk) in out.chunks_mut(rows).enumerate() {
+            self.run_chunk(seed, k * rows, &mut rng, chunk)?;
         }
         Ok(())
     }
@@ -176,7 +206,13 @@ impl Generator {
         Ok(out)
     }
 
-    fn run_chunk(&mut self, rng: &mut ChaCha8Rng, out: &mut [Unit]) -> Result<(), ModelError> {
+    fn run_chunk(
+        &mut self,
+        seed: u64,
+        first_unit: usize,
+        rng: &mut ChaCha8Rng,
+        out: &mut [Unit],
+    ) -> Result<(), ModelError> {
         let run_err = |path: &Path, e: TractError| ModelError::Run {
             path: path.to_owned(),
             reason: format!("{e:#}"),
@@ -203,14 +239,25 @@ impl Generator {
             // Only the rows asked for get noise; spare rows keep what they held.
             fill_noise(rng, &mut noise[..n * NOISE_DIM]);
         }
-        let outputs = self
-            .state
-            .run(tvec![input.clone().into_tvalue()])
-            .map_err(|e| run_err(&self.path, e))?;
+        let (state, path) = (&mut self.state, &self.path);
+        let outputs = gesticulate_onnx::catching_panics(path, "running it", || {
+            state
+                .run(tvec![input.clone().into_tvalue()])
+                .map_err(|e| run_err(path, e))
+        })?;
         let view = outputs[0]
             .try_as_plain_ram()
             .map_err(|e| run_err(&self.path, e))?;
         let values = view.as_slice::<f32>().map_err(|e| run_err(&self.path, e))?;
+        let values = &values[..(n * UNIT_VALUES).min(values.len())];
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            return Err(ModelError::NotFinite {
+                path: self.path.clone(),
+                seed,
+                unit: first_unit + i / UNIT_VALUES,
+                value: values[i],
+            });
+        }
         for (unit, values) in out.iter_mut().zip(values.chunks_exact(UNIT_VALUES)) {
             for (pose, values) in unit
                 .poses

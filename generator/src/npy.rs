@@ -12,11 +12,12 @@ const MAGIC: &[u8; 6] = b"\x93NUMPY";
 /// Why an `.npy` file could not be read or written.
 #[derive(Debug, thiserror::Error)]
 pub enum NpyError {
-    #[error("{path}: {source}")]
+    // The cause is shown in the message, so it is not also a `source` (which `{:#}`
+    // would print a second time).
+    #[error("{path}: {cause}")]
     Io {
         path: PathBuf,
-        #[source]
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("{path}: not an .npy file (no \\x93NUMPY magic)")]
     NotNpy { path: PathBuf },
@@ -28,6 +29,13 @@ pub enum NpyError {
         shape: Vec<usize>,
         expected: usize,
         actual: usize,
+    },
+    #[error("{path}: shape {shape:?} needs {expected} bytes of data, the file has {extra} more")]
+    TrailingBytes {
+        path: PathBuf,
+        shape: Vec<usize>,
+        expected: usize,
+        extra: usize,
     },
 }
 
@@ -68,9 +76,9 @@ pub fn encode(shape: &[usize], data: &[f32]) -> Vec<u8> {
 
 /// Writes a float32 array to an `.npy` file.
 pub fn write(path: &Path, shape: &[usize], data: &[f32]) -> Result<(), NpyError> {
-    let io = |source| NpyError::Io {
+    let io = |cause| NpyError::Io {
         path: path.to_owned(),
-        source,
+        cause,
     };
     let mut f = std::fs::File::create(path).map_err(io)?;
     f.write_all(&encode(shape, data)).map_err(io)
@@ -81,9 +89,9 @@ pub fn read(path: &Path) -> Result<NpyArray, NpyError> {
     let mut bytes = Vec::new();
     std::fs::File::open(path)
         .and_then(|mut f| f.read_to_end(&mut bytes))
-        .map_err(|source| NpyError::Io {
+        .map_err(|cause| NpyError::Io {
             path: path.to_owned(),
-            source,
+            cause,
         })?;
     decode(&bytes, path)
 }
@@ -123,10 +131,19 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<NpyArray, NpyError> {
     }
     let fortran = dict_value(header, "fortran_order")
         .ok_or_else(|| header_err("no 'fortran_order'".into()))?;
-    if fortran.trim() != "False" {
-        return Err(header_err(
-            "Fortran order (only C order is supported)".into(),
-        ));
+    match fortran.trim() {
+        "False" => {}
+        "True" => {
+            return Err(header_err(
+                "Fortran order (only C order is supported)".into(),
+            ))
+        }
+        other => {
+            return Err(header_err(format!(
+                "'fortran_order': `{}` is not a Python literal (False or True)",
+                other.chars().take(40).collect::<String>()
+            )))
+        }
     }
     let shape_text = dict_value(header, "shape").ok_or_else(|| header_err("no 'shape'".into()))?;
     let shape: Vec<usize> = shape_text
@@ -139,17 +156,29 @@ pub fn decode(bytes: &[u8], path: &Path) -> Result<NpyArray, NpyError> {
         .map(|s| s.parse::<usize>())
         .collect::<Result<_, _>>()
         .map_err(|_| header_err(format!("shape {shape_text}")))?;
-    let count: usize = shape.iter().product();
     let data = &bytes[start + header_len..];
-    if data.len() < count * 4 {
+    // A shape whose size overflows needs more bytes than any file has.
+    let expected = shape
+        .iter()
+        .try_fold(4usize, |n, &d| n.checked_mul(d))
+        .unwrap_or(usize::MAX);
+    if data.len() < expected {
         return Err(NpyError::Truncated {
             path: path.to_owned(),
             shape,
-            expected: count * 4,
+            expected,
             actual: data.len(),
         });
     }
-    let data = data[..count * 4]
+    if data.len() > expected {
+        return Err(NpyError::TrailingBytes {
+            path: path.to_owned(),
+            shape,
+            expected,
+            extra: data.len() - expected,
+        });
+    }
+    let data = data
         .chunks_exact(4)
         .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
         .collect();
@@ -219,5 +248,42 @@ mod tests {
             decode(b"PK\x03\x04 not npy", Path::new("a.npy")),
             Err(NpyError::NotNpy { .. })
         ));
+    }
+
+    #[test]
+    fn trailing_bytes_a_lowercase_false_and_a_huge_shape_are_refused() {
+        let mut bytes = encode(&[2, 2], &[1.0, 2.0, 3.0, 4.0]);
+        let good = bytes.clone();
+        bytes.extend_from_slice(&[0; 100 * 1024]);
+        let e = decode(&bytes, Path::new("t.npy")).unwrap_err();
+        assert!(
+            matches!(e, NpyError::TrailingBytes { extra: 102400, .. }),
+            "{e}"
+        );
+        let mut lowercase = good.clone();
+        let at = lowercase.windows(5).position(|w| w == b"False").unwrap();
+        lowercase[at] = b'f';
+        let e = decode(&lowercase, Path::new("f.npy"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("`false` is not a Python literal") && !e.contains("Fortran"),
+            "{e}"
+        );
+        let header = "{'descr': '<f4', 'fortran_order': False, 'shape': (4294967296, 4294967296, 4294967296), }\n";
+        let mut huge = MAGIC.to_vec();
+        huge.extend_from_slice(&[1, 0]);
+        huge.extend_from_slice(&(header.len() as u16).to_le_bytes());
+        huge.extend_from_slice(header.as_bytes());
+        huge.extend_from_slice(&[0; 64]);
+        let e = decode(&huge, Path::new("h.npy")).unwrap_err();
+        assert!(matches!(e, NpyError::Truncated { .. }), "{e}");
+    }
+
+    #[test]
+    fn an_io_error_is_printed_once() {
+        let e = read(Path::new("/nonexistent/u.npy")).unwrap_err();
+        let all = format!("{:#}", anyhow::Error::from(e));
+        assert_eq!(all.matches("No such file").count(), 1, "{all}");
     }
 }
