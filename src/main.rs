@@ -4,6 +4,7 @@
 use clap::{Parser, Subcommand};
 
 mod demo;
+mod fuzz;
 
 #[derive(Parser)]
 #[command(
@@ -58,6 +59,8 @@ enum Command {
     Eval(gesticulate_generator::cli::EvalArgs),
     /// Latency and throughput benchmarks.
     Bench(gesticulate_bench::cli::BenchArgs),
+    /// Mutated inputs against every file reader and file command, in limited workers.
+    Fuzz(fuzz::FuzzArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -83,6 +86,7 @@ fn main() -> std::process::ExitCode {
         Command::Train(a) => gesticulate_generator::cli::train(a),
         Command::Eval(a) => gesticulate_generator::cli::eval(a),
         Command::Bench(a) => gesticulate_bench::cli::bench(a),
+        Command::Fuzz(a) => fuzz::fuzz(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
