@@ -5,6 +5,7 @@
 use clap::{Command, FromArgMatches, Subcommand};
 
 mod demo;
+mod fuzz;
 mod roles;
 
 // The tools: subcommands that are not nodes of a graph.
@@ -30,6 +31,8 @@ enum Tool {
     Eval(gesticulate_generator::cli::EvalArgs),
     /// Latency and throughput benchmarks.
     Bench(gesticulate_bench::cli::BenchArgs),
+    /// Mutated inputs against every file reader and file command, in limited workers.
+    Fuzz(fuzz::FuzzArgs),
 }
 
 impl Tool {
@@ -45,6 +48,7 @@ impl Tool {
             Tool::Train(a) => gesticulate_generator::cli::train(a),
             Tool::Eval(a) => gesticulate_generator::cli::eval(a),
             Tool::Bench(a) => gesticulate_bench::cli::bench(a, registry),
+            Tool::Fuzz(a) => fuzz::fuzz(a),
         }
     }
 }
