@@ -11,6 +11,7 @@
 use std::path::{Path, PathBuf};
 
 use crate::naoqi::{NaoqiOptions, NaoqiRobot};
+use crate::persist::StateFile;
 use crate::robot::{Robot, RobotError};
 use crate::sim::{HumanFeed, LogRobot, SimOutputs, SimRobot};
 
@@ -100,12 +101,14 @@ pub struct OpenedRobot {
 }
 
 /// Opens the backend of `url`. `dry_run` only matters to NAOqi (sim and log never move
-/// a robot); `password_file` is for `tcps`.
+/// a robot); `password_file` is for `tcps`; `state` is where NAOqi's original settings
+/// are kept across the sink's restarts ([`crate::persist`]).
 pub fn open_robot(
     url: &RobotUrl,
     dry_run: bool,
     password_file: Option<&Path>,
     sim_video: bool,
+    state: Option<StateFile>,
 ) -> Result<OpenedRobot, RobotError> {
     match url {
         RobotUrl::Sim { dir } => {
@@ -128,7 +131,10 @@ pub fn open_robot(
         }
         RobotUrl::Naoqi { url } => {
             let options = NaoqiOptions::new(url, password_file, dry_run)?;
-            let robot = NaoqiRobot::connect(options)?;
+            let mut robot = NaoqiRobot::connect(options)?;
+            if let Some(state) = state {
+                robot = robot.keeping_originals_in(state);
+            }
             Ok(OpenedRobot {
                 human_feed: None,
                 sim_outputs: None,
@@ -201,6 +207,7 @@ mod tests {
             false,
             None,
             false,
+            None,
         )
         .unwrap();
         assert!(sim.human_feed.is_some());
@@ -212,6 +219,7 @@ mod tests {
             false,
             None,
             false,
+            None,
         )
         .unwrap();
         assert!(log.robot.name().starts_with("log"));
@@ -223,6 +231,7 @@ mod tests {
             false,
             None,
             false,
+            None,
         )
         .err()
         .unwrap()

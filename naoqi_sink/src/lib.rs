@@ -6,6 +6,7 @@ pub mod duration;
 pub mod follow;
 pub mod naoqi;
 pub mod node;
+pub mod persist;
 pub mod qi;
 pub mod robot;
 pub mod safety;

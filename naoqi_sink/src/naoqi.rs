@@ -6,8 +6,14 @@
 //! collected by the connection's reader thread (`say`'s reply is [`Robot::speech_done`]).
 //! Imitation streams `setAngles`. NAOqi's own speaking gestures (ALSpeakingMovement) and
 //! Autonomous Life are switched off in [`Robot::prepare`] and put back in
-//! [`Robot::release`]. A lost connection is re-opened on the next call (and the
-//! preparation redone).
+//! [`Robot::release`]; what they were is kept in the sink's state file
+//! ([`crate::persist`]) before the first change, so that a sink restarted after a crash
+//! puts back the robot's own settings, not the "disabled" the dead one left. A lost
+//! connection is re-opened on the next call (and the preparation redone).
+//!
+//! A speech a dead sink started ([`Robot::resume_speech`]) is followed through ALMemory's
+//! `ALTextToSpeech/TextDone` (0 while the robot speaks), read at most every
+//! `SPEECH_POLL_NS`; a robot without ALMemory is taken to speak until the expected end.
 //!
 //! With `dry_run` the robot is connected and its pose read, but nothing that moves it is
 //! sent: each command is logged instead, and speech counts as done when the trajectory
@@ -20,6 +26,7 @@ use std::time::Duration;
 use gesticulate_runtime::pepper::JOINT_NAMES;
 use gesticulate_runtime::PEPPER_JOINTS;
 
+use crate::persist::{RobotOriginals, StateFile};
 use crate::qi::auth::Credentials;
 use crate::qi::session::CALL_TIMEOUT;
 use crate::qi::{Endpoint, PendingCall, QiError, Secret, ServiceProxy, Session, Signature, Value};
@@ -31,6 +38,10 @@ pub const DEFAULT_USER: &str = "nao";
 const WAKE_UP_TIMEOUT: Duration = Duration::from_secs(30);
 /// Streamed `setAngles` replies not yet seen before the next one waits for the oldest.
 const MAX_POSES_IN_FLIGHT: usize = 32;
+/// How often a resumed speech asks ALMemory whether the robot still speaks.
+const SPEECH_POLL_NS: u64 = 200_000_000;
+/// ALMemory's key for "the last text is done" (1) or "a text is being said" (0).
+const TEXT_DONE_KEY: &str = "ALTextToSpeech/TextDone";
 
 /// How to reach the robot.
 #[derive(Debug, Clone)]
@@ -72,19 +83,13 @@ struct Link {
     speech: ServiceProxy,
     speaking_movement: Option<ServiceProxy>,
     autonomous_life: Option<ServiceProxy>,
+    memory: Option<ServiceProxy>,
 }
 
 impl Link {
     fn is_alive(&self) -> bool {
         self.motion.is_alive() && self.speech.is_alive()
     }
-}
-
-/// What [`Robot::prepare`] changed, to put back in [`Robot::release`].
-#[derive(Debug, Clone, Default, PartialEq)]
-struct Restore {
-    speaking_movement_enabled: Option<bool>,
-    autonomous_life_state: Option<String>,
 }
 
 /// Which service a call goes to.
@@ -94,6 +99,7 @@ enum Svc {
     Speech,
     SpeakingMovement,
     AutonomousLife,
+    Memory,
 }
 
 /// A Pepper (or anything serving ALMotion and ALTextToSpeech) over qi.
@@ -105,13 +111,25 @@ pub struct NaoqiRobot {
     /// A link was up once: a new one is a reconnect (and redoes the preparation).
     connected_once: bool,
     prepared: bool,
-    restore: Option<Restore>,
+    /// What [`Robot::prepare`] changed, to put back in [`Robot::release`].
+    restore: Option<RobotOriginals>,
+    /// Where the originals are kept across the sink's restarts.
+    state: Option<StateFile>,
+    /// A speech a dead sink started: its expected end (sink clock), and the last answer
+    /// of ALMemory (when asked, whether done).
+    adopted_speech: Option<AdoptedSpeech>,
     motion: Option<PendingCall>,
     speech: Option<PendingCall>,
     poses: VecDeque<PendingCall>,
     now_ns: u64,
     /// The dry run's speech: as long as its estimate.
     dry_speech: SimulatedSpeech,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct AdoptedSpeech {
+    expected_end_ns: u64,
+    asked: Option<(u64, bool)>,
 }
 
 fn robot_error(e: QiError) -> RobotError {
@@ -173,6 +191,8 @@ impl NaoqiRobot {
             connected_once: false,
             prepared: false,
             restore: None,
+            state: None,
+            adopted_speech: None,
             motion: None,
             speech: None,
             poses: VecDeque::new(),
@@ -185,6 +205,33 @@ impl NaoqiRobot {
             tracing::info!(robot = %robot.endpoint, ?pose, "dry run: connected, current pose read; no motion will be sent");
         }
         Ok(robot)
+    }
+
+    /// Keeps the robot's original settings in `state` (see the module's doc).
+    pub fn keeping_originals_in(mut self, state: StateFile) -> NaoqiRobot {
+        self.state = Some(state);
+        self
+    }
+
+    /// The originals an earlier sink of this graph kept and did not restore (it died).
+    fn kept_originals(&self) -> Option<RobotOriginals> {
+        let state = self.state.as_ref()?;
+        match state.load() {
+            Ok(s) => s.robot_originals,
+            Err(e) => {
+                tracing::warn!("{e}");
+                None
+            }
+        }
+    }
+
+    fn keep_originals(&self, originals: Option<&RobotOriginals>) -> Result<(), RobotError> {
+        let Some(state) = &self.state else {
+            return Ok(());
+        };
+        state
+            .update(|s| s.robot_originals = originals.cloned())
+            .map_err(|e| RobotError::Other(e.to_string()))
     }
 
     fn open_link(&self) -> Result<Link, RobotError> {
@@ -203,6 +250,7 @@ impl NaoqiRobot {
             speech: session.service("ALTextToSpeech").map_err(robot_error)?,
             speaking_movement: optional("ALSpeakingMovement")?,
             autonomous_life: optional("ALAutonomousLife")?,
+            memory: optional("ALMemory")?,
             _session: session,
         })
     }
@@ -237,6 +285,7 @@ impl NaoqiRobot {
             Svc::Speech => Some(&link.speech),
             Svc::SpeakingMovement => link.speaking_movement.as_ref(),
             Svc::AutonomousLife => link.autonomous_life.as_ref(),
+            Svc::Memory => link.memory.as_ref(),
         };
         s.ok_or_else(|| RobotError::Other(format!("{svc:?} is not on this robot")))
     }
@@ -280,9 +329,27 @@ impl NaoqiRobot {
 
     /// The preparation proper (also redone after a reconnect): Autonomous Life off first
     /// (disabling it may move the robot to a posture), speaking gestures off, then wake
-    /// up and stiffen the joints we drive.
+    /// up and stiffen the joints we drive. The robot's settings are read, and kept in the
+    /// state file, before the first change; when an earlier sink of this graph kept some
+    /// and died before restoring them, those are the robot's own, not what it shows now.
     fn prepare_link(&mut self) -> Result<(), RobotError> {
-        let mut restore = Restore::default();
+        if self.restore.is_none() {
+            self.restore = match self.kept_originals() {
+                Some(kept) => {
+                    tracing::info!(
+                        autonomous_life = ?kept.autonomous_life_state,
+                        speaking_movement = ?kept.speaking_movement_enabled,
+                        "an earlier sink changed the robot and did not restore it: restoring its settings on exit"
+                    );
+                    Some(kept)
+                }
+                None => {
+                    let originals = self.read_originals()?;
+                    self.keep_originals(Some(&originals))?;
+                    Some(originals)
+                }
+            };
+        }
         if self.has(Svc::AutonomousLife) {
             let state = self.call(
                 Svc::AutonomousLife,
@@ -291,8 +358,7 @@ impl NaoqiRobot {
                 &[],
                 CALL_TIMEOUT,
             )?;
-            restore.autonomous_life_state = state.as_str().map(str::to_string);
-            if restore.autonomous_life_state.as_deref() != Some("disabled") {
+            if state.as_str() != Some("disabled") {
                 self.call(
                     Svc::AutonomousLife,
                     "setState",
@@ -303,14 +369,6 @@ impl NaoqiRobot {
             }
         }
         if self.has(Svc::SpeakingMovement) {
-            let enabled = self.call(
-                Svc::SpeakingMovement,
-                "isEnabled",
-                Some("()"),
-                &[],
-                CALL_TIMEOUT,
-            )?;
-            restore.speaking_movement_enabled = enabled.as_bool();
             self.call(
                 Svc::SpeakingMovement,
                 "setEnabled",
@@ -327,9 +385,65 @@ impl NaoqiRobot {
             &[joint_names(), Value::Float(1.0)],
             CALL_TIMEOUT,
         )?;
-        // After a reconnect keep what was there before we first changed it.
-        self.restore.get_or_insert(restore);
         Ok(())
+    }
+
+    /// The robot's Autonomous Life state and speaking-movement switch as they are now.
+    fn read_originals(&mut self) -> Result<RobotOriginals, RobotError> {
+        let mut originals = RobotOriginals::default();
+        if self.has(Svc::AutonomousLife) {
+            let state = self.call(
+                Svc::AutonomousLife,
+                "getState",
+                Some("()"),
+                &[],
+                CALL_TIMEOUT,
+            )?;
+            originals.autonomous_life_state = state.as_str().map(str::to_string);
+        }
+        if self.has(Svc::SpeakingMovement) {
+            let enabled = self.call(
+                Svc::SpeakingMovement,
+                "isEnabled",
+                Some("()"),
+                &[],
+                CALL_TIMEOUT,
+            )?;
+            originals.speaking_movement_enabled = enabled.as_bool();
+        }
+        Ok(originals)
+    }
+
+    /// Whether the speech a dead sink started has ended: ALMemory's answer, asked at most
+    /// every `SPEECH_POLL_NS`, or the expected end without ALMemory.
+    fn adopted_speech_done(&mut self, mut adopted: AdoptedSpeech) -> Result<bool, RobotError> {
+        if !self.has(Svc::Memory) {
+            return Ok(self.now_ns >= adopted.expected_end_ns);
+        }
+        let done = match adopted.asked {
+            Some((at, done)) if self.now_ns < at + SPEECH_POLL_NS => done,
+            _ => {
+                let v = self.call(
+                    Svc::Memory,
+                    "getData",
+                    Some("(s)"),
+                    &[Value::String(TEXT_DONE_KEY.into())],
+                    CALL_TIMEOUT,
+                )?;
+                let done = v
+                    .undynamic()
+                    .as_f64()
+                    .map(|x| x != 0.0)
+                    .or(v.undynamic().as_bool());
+                done.ok_or_else(|| RobotError::CallFailed {
+                    call: format!("ALMemory.getData({TEXT_DONE_KEY})"),
+                    reason: format!("not a number: {v:?}"),
+                })?
+            }
+        };
+        adopted.asked = Some((self.now_ns, done));
+        self.adopted_speech = (!done).then_some(adopted);
+        Ok(done)
     }
 
     fn check_poses(&mut self) -> Result<(), RobotError> {
@@ -484,6 +598,7 @@ impl Robot for NaoqiRobot {
             self.dry_speech.start(self.now_ns, expected_s);
             return Ok(());
         }
+        self.adopted_speech = None;
         self.speech = Some(self.send(
             Svc::Speech,
             "say",
@@ -493,12 +608,28 @@ impl Robot for NaoqiRobot {
         Ok(())
     }
 
+    fn resume_speech(&mut self, expected_end_ns: u64) -> Result<(), RobotError> {
+        if self.dry_run {
+            self.dry_speech.resume(expected_end_ns);
+            return Ok(());
+        }
+        self.speech = None;
+        self.adopted_speech = Some(AdoptedSpeech {
+            expected_end_ns,
+            asked: None,
+        });
+        Ok(())
+    }
+
     fn speech_done(&mut self) -> Result<bool, RobotError> {
         if self.dry_run {
             return Ok(self.dry_speech.done(self.now_ns));
         }
         let Some(pending) = &self.speech else {
-            return Ok(true);
+            return match self.adopted_speech {
+                Some(adopted) => self.adopted_speech_done(adopted),
+                None => Ok(true),
+            };
         };
         match pending.poll() {
             None => Ok(false),
@@ -551,7 +682,11 @@ impl Robot for NaoqiRobot {
                 first_error.get_or_insert(e);
             }
         }
-        if let Some(state) = restore.autonomous_life_state.filter(|s| s != "disabled") {
+        if let Some(state) = restore
+            .autonomous_life_state
+            .clone()
+            .filter(|s| s != "disabled")
+        {
             if let Err(e) = self.call(
                 Svc::AutonomousLife,
                 "setState",
@@ -562,7 +697,14 @@ impl Robot for NaoqiRobot {
                 first_error.get_or_insert(e);
             }
         }
-        first_error.map_or(Ok(()), Err)
+        match first_error {
+            // Kept for the next sink of this graph to try again.
+            Some(e) => {
+                self.restore = Some(restore);
+                Err(e)
+            }
+            None => self.keep_originals(None),
+        }
     }
 }
 

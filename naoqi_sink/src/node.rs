@@ -19,6 +19,12 @@
 //!   robot through the same filter. A speech request preempts it.
 //! - Losses: no pose for `lost_pose_s` while imitating, or a robot error: hold for
 //!   `hold_s`, then go to rest at `rest_speed`. On exit the same.
+//! - Restarts: the robot outlives the sink. What a sink accepted and plays is kept in the
+//!   graph's state file ([`crate::persist`]) as it changes; a sink started after one that
+//!   died ([`Sink::recover`]) takes the ids on, plays what waited, and resumes the
+//!   utterance in progress from where the robot is (the rest of its plan, filtered from
+//!   the robot's pose) while the robot still speaks, then ends it with its done event; an
+//!   utterance already over gets its done event at once.
 
 use std::collections::VecDeque;
 use std::path::Path;
@@ -31,6 +37,9 @@ use gesticulate_runtime::{
 
 use crate::config::SinkConfig;
 use crate::duration::Estimators;
+use crate::persist::{
+    boot_id, remaining_plan, SavedQueued, SavedTrajectory, SavedUtterance, StateFile,
+};
 use crate::robot::{Robot, RobotError};
 use crate::safety::{filter_step, filter_trajectory, safe_pose, Filtered, JointPose};
 use crate::slicing::{choose_units, rest_trajectory, time_slice, SliceSettings};
@@ -111,6 +120,18 @@ impl Playing {
     }
 }
 
+/// The utterance being spoken, from its start to its done event (across its
+/// extensions and its move back to rest), as kept in the state file.
+#[derive(Debug, Clone)]
+struct Speaking {
+    id: u64,
+    text: String,
+    capture_ns: u64,
+    started_ns: u64,
+    /// The expected end of the speech, pushed later as the speech outlasts it.
+    speech_end_ns: u64,
+}
+
 /// What the sink does when no utterance plays.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Mode {
@@ -139,6 +160,9 @@ pub struct Sink {
     last_command_ns: u64,
     /// After a robot error: no new attempt before this time.
     retry_at_ns: u64,
+    speaking: Option<Speaking>,
+    /// Where what the sink accepted and plays is kept across restarts (none: nowhere).
+    state: Option<StateFile>,
 }
 
 fn event(
@@ -191,7 +215,197 @@ impl Sink {
             last_command: REST_POSE,
             last_command_ns: now_ns,
             retry_at_ns: 0,
+            speaking: None,
+            state: None,
         }
+    }
+
+    /// Keeps what the sink accepts and plays in `state`, and takes on what an earlier sink
+    /// of this graph left there (it died): its ids, its waiting utterances, and the
+    /// utterance in progress, resumed from where the robot is or, if it is over, ended
+    /// with its done event now.
+    pub fn recover(&mut self, state: StateFile, now_ns: u64, out: &mut dyn Outbox) {
+        if let Ok(pose) = self.robot.current_pose() {
+            // A restart while imitating streams on from where the robot is, not from rest.
+            self.last_command = safe_pose(&pose).0;
+            self.last_command_ns = now_ns;
+        }
+        let saved = state.load().unwrap_or_else(|e| {
+            tracing::warn!("{e}");
+            Default::default()
+        });
+        self.state = Some(state);
+        let ids = saved
+            .queue
+            .iter()
+            .map(|q| q.id)
+            .chain(saved.playing.as_ref().map(|p| p.id));
+        self.next_id = ids.fold(self.next_id.max(saved.next_id), |n, id| n.max(id + 1));
+        if !saved.queue.is_empty() {
+            tracing::info!(
+                waiting = saved.queue.len(),
+                "an earlier sink of this graph left utterances waiting: they play next"
+            );
+        }
+        self.queue.extend(saved.queue.into_iter().map(|q| Queued {
+            id: q.id,
+            text: q.text,
+            duration_s: q.duration_s,
+            units: q.units,
+            capture_ns: q.capture_ns,
+        }));
+        if let Some(u) = saved.playing {
+            self.resume(u, saved.boot_id == boot_id(), now_ns, out);
+        }
+        self.persist();
+    }
+
+    /// Carries on with utterance `u` that an earlier sink started (see [`Sink::recover`]).
+    fn resume(&mut self, u: SavedUtterance, same_boot: bool, now_ns: u64, out: &mut dyn Outbox) {
+        self.speaking = Some(Speaking {
+            id: u.id,
+            text: u.text.clone(),
+            capture_ns: u.capture_ns,
+            started_ns: u.started_ns,
+            speech_end_ns: u.speech_end_ns,
+        });
+        if !same_boot {
+            tracing::info!(id = u.id, "utterance of an earlier boot: done");
+            return self.utterance_done(u.id, u.capture_ns, self.last_command, now_ns, out);
+        }
+        let speaking = match self
+            .robot
+            .resume_speech(u.speech_end_ns)
+            .and_then(|()| self.robot.speech_done())
+        {
+            Ok(done) => !done,
+            Err(e) => {
+                tracing::warn!(id = u.id, "cannot tell whether the robot still speaks: {e}");
+                now_ns < u.speech_end_ns
+            }
+        };
+        let start = self.last_command;
+        let rest = remaining_plan(&u.plan, secs(now_ns.saturating_sub(u.plan_start_ns)) as f32);
+        tracing::info!(
+            id = u.id,
+            speaking,
+            gestures_left_s = rest.duration(),
+            "resuming the utterance an earlier sink of this graph left"
+        );
+        if !speaking && !u.resting_tail {
+            // The speech is over: its gestures are cut, as a trim would, and it ends at rest.
+            let _ = self.robot.stop_motion();
+            if !self.start_rest(now_ns, u.id, u.capture_ns, out) {
+                self.utterance_done(u.id, u.capture_ns, start, now_ns, out);
+            }
+            return;
+        }
+        let filtered = filter_trajectory(&start, &rest, self.config.speed_cap);
+        if !filtered.trajectory.poses.is_empty() {
+            // The dead sink's trajectory may still run on the robot: this one takes over.
+            let _ = self.robot.stop_motion();
+            if let Err(e) = self.robot.start_trajectory(&filtered.trajectory) {
+                return self.robot_failed(e, now_ns, out);
+            }
+        }
+        let extend_at_ns = match (u.resting_tail, u.extend_at_ns) {
+            (true, _) => None,
+            // Gestures over while the robot still speaks: more of them, now.
+            (false, None) if filtered.trajectory.poses.is_empty() => Some(now_ns),
+            (false, at) => at,
+        };
+        self.mode = Mode::Idle;
+        self.playing = Some(Playing {
+            id: u.id,
+            capture_ns: u.capture_ns,
+            filtered,
+            start_ns: now_ns,
+            published: 0,
+            resting_tail: u.resting_tail,
+            extend_at_ns,
+            extensions: u.extensions,
+        });
+    }
+
+    /// Writes what is accepted and playing to the state file (if any).
+    fn persist(&self) {
+        let Some(state) = &self.state else { return };
+        let playing = match (&self.speaking, &self.playing) {
+            (Some(s), Some(p)) if p.id == s.id => Some(SavedUtterance {
+                id: s.id,
+                text: s.text.clone(),
+                capture_ns: s.capture_ns,
+                started_ns: s.started_ns,
+                speech_end_ns: s.speech_end_ns,
+                plan: SavedTrajectory::from(&p.filtered.trajectory),
+                plan_start_ns: p.start_ns,
+                resting_tail: p.resting_tail,
+                extend_at_ns: p.extend_at_ns,
+                extensions: p.extensions,
+            }),
+            // Speaking with no trajectory (it could not start): nothing to resume but
+            // the done event.
+            (Some(s), _) => Some(SavedUtterance {
+                id: s.id,
+                text: s.text.clone(),
+                capture_ns: s.capture_ns,
+                started_ns: s.started_ns,
+                speech_end_ns: s.speech_end_ns,
+                plan: SavedTrajectory::default(),
+                plan_start_ns: s.started_ns,
+                resting_tail: true,
+                extend_at_ns: None,
+                extensions: 0,
+            }),
+            (None, _) => None,
+        };
+        let queue = self
+            .queue
+            .iter()
+            .map(|q| SavedQueued {
+                id: q.id,
+                text: q.text.clone(),
+                duration_s: q.duration_s,
+                units: q.units,
+                capture_ns: q.capture_ns,
+            })
+            .collect();
+        let next_id = self.next_id;
+        if let Err(e) = state.update(|s| {
+            s.next_id = next_id;
+            s.playing = playing;
+            s.queue = queue;
+        }) {
+            tracing::warn!("{e}");
+        }
+    }
+
+    /// Publishes utterance `id`'s done event, then forgets it (in that order: a sink
+    /// killed in between publishes it again on restart, rather than never).
+    fn utterance_done(
+        &mut self,
+        id: u64,
+        capture_ns: u64,
+        pose: JointPose,
+        now_ns: u64,
+        out: &mut dyn Outbox,
+    ) {
+        out.publish(event(
+            RobotEventKind::UtteranceDone,
+            id,
+            pose,
+            capture_ns,
+            now_ns,
+            0,
+        ));
+        tracing::info!(id, "utterance done");
+        if self.playing.as_ref().is_some_and(|p| p.id == id) {
+            self.playing = None;
+        }
+        if self.speaking.as_ref().is_some_and(|s| s.id == id) {
+            self.speaking = None;
+        }
+        self.persist();
     }
 
     pub fn robot(&mut self) -> &mut dyn Robot {
@@ -246,6 +460,8 @@ impl Sink {
             units,
             capture_ns: now_ns,
         });
+        // Kept before the answer goes out: an accepted utterance is never lost to a crash.
+        self.persist();
         SpeechResponse::accepted(id, estimate.seconds, units)
     }
 
@@ -329,15 +545,10 @@ impl Sink {
         tracing::warn!("robot: {e}; holding, then going to rest");
         if let Some(p) = self.playing.take() {
             if p.id != 0 {
-                out.publish(event(
-                    RobotEventKind::UtteranceDone,
-                    p.id,
-                    self.last_command,
-                    p.capture_ns,
-                    now_ns,
-                    0,
-                ));
+                self.utterance_done(p.id, p.capture_ns, self.last_command, now_ns, out);
             }
+        } else if let Some(s) = self.speaking.take() {
+            self.utterance_done(s.id, s.capture_ns, self.last_command, now_ns, out);
         }
         self.retry_at_ns = now_ns + (RETRY_S * 1e9) as u64;
         self.hold(now_ns);
@@ -414,15 +625,7 @@ impl Sink {
                 return;
             }
             let pose = self.robot.current_pose().unwrap_or(self.last_command);
-            out.publish(event(
-                RobotEventKind::UtteranceDone,
-                id,
-                pose,
-                capture,
-                now_ns,
-                0,
-            ));
-            tracing::info!(id, "utterance done");
+            self.utterance_done(id, capture, pose, now_ns, out);
         }
         self.playing = None;
         self.mode = Mode::Idle;
@@ -542,6 +745,13 @@ impl Sink {
             0,
         ));
         self.mode = Mode::Idle;
+        self.speaking = Some(Speaking {
+            id: q.id,
+            text: q.text.clone(),
+            capture_ns: q.capture_ns,
+            started_ns: now_ns,
+            speech_end_ns: now_ns + (f64::from(q.duration_s.max(0.0)) * 1e9) as u64,
+        });
         self.playing = Some(Playing {
             id: q.id,
             capture_ns: q.capture_ns,
@@ -552,6 +762,7 @@ impl Sink {
             resting_tail: false,
             extensions: 0,
         });
+        self.persist();
     }
 
     /// The speech outlasts its estimate: just before the gestures fade into rest, while
@@ -609,6 +820,12 @@ impl Sink {
             resting_tail: false,
             extensions,
         });
+        // The speech lasts at least as long as the gestures now planned for it.
+        let extended_to = now_ns + (f64::from(self.config.extend_s) * 1e9) as u64;
+        if let Some(s) = &mut self.speaking {
+            s.speech_end_ns = s.speech_end_ns.max(extended_to);
+        }
+        self.persist();
     }
 
     /// Starts a gentle move to rest as utterance `id` (0: no utterance). False when the
@@ -640,6 +857,9 @@ impl Sink {
             extend_at_ns: None,
             extensions: 0,
         });
+        if id != 0 {
+            self.persist();
+        }
         true
     }
 
@@ -661,26 +881,15 @@ impl Sink {
         let _ = self.robot.stop_motion();
         if let Some(p) = self.playing.take() {
             if p.id != 0 {
-                out.publish(event(
-                    RobotEventKind::UtteranceDone,
-                    p.id,
-                    self.last_command,
-                    p.capture_ns,
-                    now,
-                    0,
-                ));
+                self.utterance_done(p.id, p.capture_ns, self.last_command, now, out);
             }
         }
-        for q in self.queue.drain(..) {
+        if let Some(s) = self.speaking.take() {
+            self.utterance_done(s.id, s.capture_ns, self.last_command, now, out);
+        }
+        while let Some(q) = self.queue.pop_front() {
             tracing::warn!(id = q.id, "exiting: utterance dropped");
-            out.publish(event(
-                RobotEventKind::UtteranceDone,
-                q.id,
-                self.last_command,
-                q.capture_ns,
-                now,
-                0,
-            ));
+            self.utterance_done(q.id, q.capture_ns, self.last_command, now, out);
         }
         let cycle = crate::sim::CYCLE_NS;
         let hold_until = now + (self.config.hold_s.max(0.0) as f64 * 1e9) as u64;
@@ -741,11 +950,13 @@ pub fn run(config: SinkConfig, url: &crate::backend::RobotUrl) -> anyhow::Result
     use gesticulate_runtime::services::{self, Delivery};
 
     config.validate()?;
+    let state = StateFile::for_graph(&config.robot);
     let opened = crate::backend::open_robot(
         url,
         config.dry_run,
         config.password_file.as_deref(),
         config.sim_video,
+        Some(state.clone()),
     )
     .context("cannot open the robot")?;
     if let Some(o) = &opened.sim_outputs {
@@ -772,6 +983,13 @@ pub fn run(config: SinkConfig, url: &crate::backend::RobotUrl) -> anyhow::Result
     let clock = SystemClock;
     let units_timeout = Duration::from_secs_f32(config.units_timeout_s.max(0.1));
     let mut sink = Sink::new(config, robot, clock.now_ns());
+    sink.recover(
+        state,
+        clock.now_ns(),
+        &mut BusOutbox {
+            publisher: &mut publisher,
+        },
+    );
     tracing::info!("sink ready: serving gesticulate/speech");
 
     let stopped = bus.run(
@@ -884,6 +1102,9 @@ mod tests {
             Ok(self
                 .started_ns
                 .is_some_and(|s| secs(self.now_ns.saturating_sub(s)) >= self.speech_s))
+        }
+        fn resume_speech(&mut self, _: u64) -> Result<(), RobotError> {
+            Ok(())
         }
         fn stop_motion(&mut self) -> Result<(), RobotError> {
             self.inner.stop_motion()
@@ -1172,6 +1393,133 @@ mod tests {
         assert_eq!(out.last().unwrap().joints, REST_POSE);
         let rows = gesticulate_runtime::csv::read_pose_csv(dir.path().join("cmd.csv")).unwrap();
         assert_eq!(rows.last().unwrap().joints, REST_POSE);
+    }
+
+    /// A sink on a log robot keeping its state in `state`, recovering what is there at
+    /// `now_ns` (the robot starts where `pose` says, as a robot that outlived a sink).
+    fn recovering_sink(
+        dir: &Path,
+        state: &StateFile,
+        now_ns: u64,
+        out: &mut Vec<RobotCommand>,
+    ) -> Sink {
+        let robot = LogRobot::create(&dir.join(format!("cmd{now_ns}.csv"))).unwrap();
+        let config = SinkConfig {
+            seed: Some(7),
+            extend_s: 0.0,
+            ..Default::default()
+        };
+        let mut sink = Sink::new(config, Box::new(robot), now_ns);
+        sink.recover(state.clone(), now_ns, out);
+        sink
+    }
+
+    fn dones(out: &[RobotCommand]) -> Vec<u64> {
+        out.iter()
+            .filter(|m| m.kind == RobotEventKind::UtteranceDone as u8)
+            .map(|m| m.utterance_id)
+            .collect()
+    }
+
+    #[test]
+    fn a_restarted_sink_resumes_the_utterance_in_progress_and_ends_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let state = StateFile::at(dir.path().join("state/sink.json"));
+        let mut out = Vec::new();
+        let mut first = recovering_sink(dir.path(), &state, 0, &mut out);
+        assert_eq!(
+            first.accept(&request("a long sentence", Some(6.0)), 0).id,
+            1
+        );
+        let killed_at = run_for(&mut first, 0, 2.0, &mut out);
+        let saved = state
+            .load()
+            .unwrap()
+            .playing
+            .expect("the utterance is kept");
+        assert_eq!((saved.id, saved.text.as_str()), (1, "a long sentence"));
+        assert_eq!(saved.speech_end_ns, saved.started_ns + 6_000_000_000);
+        // Killed: no shutdown, no done event.
+        drop(first);
+        assert!(dones(&out).is_empty());
+
+        let mut out = Vec::new();
+        let mut second = recovering_sink(dir.path(), &state, killed_at, &mut out);
+        assert!(second.busy(), "the utterance goes on, not imitation");
+        run_for(&mut second, killed_at, 8.0, &mut out);
+        assert_eq!(dones(&out), vec![1], "done once, for the same id");
+        let commands: Vec<&RobotCommand> = out
+            .iter()
+            .filter(|m| m.kind == RobotEventKind::Command as u8)
+            .collect();
+        let gesturing = commands
+            .iter()
+            .filter(|m| m.utterance_id == 1 && !at_rest(&m.joints))
+            .count();
+        assert!(
+            gesturing > 20,
+            "the gestures went on: {gesturing} keyframes"
+        );
+        let last_gesture = commands.iter().map(|m| m.send_ns).max().unwrap();
+        assert!(
+            secs(last_gesture) > 5.5,
+            "to the planned end, not cut: {:.2} s",
+            secs(last_gesture)
+        );
+        assert_eq!(commands.last().unwrap().joints, REST_POSE, "ends at rest");
+        // The resumed keyframes are the rest of the dead sink's plan (once the filter has
+        // brought the robot onto it).
+        let from_the_plan = commands
+            .iter()
+            .filter(|m| saved.plan.poses.contains(&m.joints))
+            .count();
+        assert!(from_the_plan > 10, "{from_the_plan} keyframes of the plan");
+        assert!(!state.path().exists(), "nothing left to keep");
+        assert_eq!(
+            second.accept(&request("next", Some(1.0)), 0).id,
+            2,
+            "ids go on"
+        );
+    }
+
+    #[test]
+    fn an_utterance_over_by_the_restart_gets_its_done_event_once() {
+        let dir = tempfile::tempdir().unwrap();
+        let state = StateFile::at(dir.path().join("sink.json"));
+        let mut out = Vec::new();
+        let mut first = recovering_sink(dir.path(), &state, 0, &mut out);
+        first.accept(&request("short", Some(1.0)), 0);
+        let t = run_for(&mut first, 0, 0.5, &mut out);
+        drop(first);
+        let mut out = Vec::new();
+        let restart = t + 20_000_000_000;
+        let mut second = recovering_sink(dir.path(), &state, restart, &mut out);
+        run_for(&mut second, restart, 5.0, &mut out);
+        assert_eq!(dones(&out), vec![1]);
+        assert!(!second.busy());
+        assert!(!state.path().exists());
+    }
+
+    #[test]
+    fn utterances_waiting_at_a_crash_play_after_the_restart() {
+        let dir = tempfile::tempdir().unwrap();
+        let state = StateFile::at(dir.path().join("sink.json"));
+        let mut out = Vec::new();
+        let mut first = recovering_sink(dir.path(), &state, 0, &mut out);
+        first.accept(&request("one", Some(1.0)), 0);
+        first.accept(&request("two", Some(1.0)), 0);
+        let t = run_for(&mut first, 0, 0.3, &mut out);
+        drop(first);
+        let mut out = Vec::new();
+        let mut second = recovering_sink(dir.path(), &state, t, &mut out);
+        run_for(&mut second, t, 6.0, &mut out);
+        assert_eq!(dones(&out), vec![1, 2]);
+        let started: Vec<u64> = out
+            .iter()
+            .filter(|m| m.kind == RobotEventKind::UtteranceStarted as u8)
+            .map(|m| m.utterance_id)
+            .collect();
+        assert_eq!(started, vec![2], "the first resumed, the second started");
     }
 
     #[test]

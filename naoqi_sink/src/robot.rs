@@ -38,6 +38,11 @@ impl SimulatedSpeech {
         self.until_ns = now_ns + (f64::from(seconds) * 1e9) as u64;
     }
 
+    /// A speech started by an earlier process, taken to last until `until_ns`.
+    pub fn resume(&mut self, until_ns: u64) {
+        self.until_ns = until_ns;
+    }
+
     pub fn done(&self, now_ns: u64) -> bool {
         now_ns >= self.until_ns
     }
@@ -80,8 +85,13 @@ pub trait Robot {
     /// long it takes: a robot that speaks for real ignores it, one that cannot (sim, log,
     /// dry run) takes it as the speech's length ([`SimulatedSpeech`]).
     fn start_speech(&mut self, text: &str, expected_s: f32) -> Result<(), RobotError>;
-    /// Whether the speech last started has ended.
+    /// Whether the speech last started (or resumed) has ended.
     fn speech_done(&mut self) -> Result<bool, RobotError>;
+    /// Takes on a speech an earlier sink started and could not see to its end (it was
+    /// killed): [`Robot::speech_done`] then tells when it ends, from the robot where it can
+    /// tell (NAOqi's `ALTextToSpeech/TextDone`), else at `expected_end_ns` (the sink's
+    /// clock).
+    fn resume_speech(&mut self, expected_end_ns: u64) -> Result<(), RobotError>;
     /// Stops the trajectory in progress (the robot holds where it is).
     fn stop_motion(&mut self) -> Result<(), RobotError>;
     /// Advances backends that simulate or log; `now_ns` is the sink's clock.

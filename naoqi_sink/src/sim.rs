@@ -239,6 +239,11 @@ impl Robot for SimRobot {
         Ok(self.speech.done(self.now()))
     }
 
+    fn resume_speech(&mut self, expected_end_ns: u64) -> Result<(), RobotError> {
+        self.speech.resume(expected_end_ns);
+        Ok(())
+    }
+
     fn stop_motion(&mut self) -> Result<(), RobotError> {
         self.follower.stop(self.pose);
         Ok(())
@@ -361,6 +366,11 @@ impl Robot for LogRobot {
 
     fn speech_done(&mut self) -> Result<bool, RobotError> {
         Ok(self.speech.done(self.now_ns))
+    }
+
+    fn resume_speech(&mut self, expected_end_ns: u64) -> Result<(), RobotError> {
+        self.speech.resume(expected_end_ns);
+        Ok(())
     }
 
     fn stop_motion(&mut self) -> Result<(), RobotError> {

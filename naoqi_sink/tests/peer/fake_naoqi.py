@@ -1,29 +1,40 @@
 #!/usr/bin/env python3
 """A stand-in NAOqi served by the official libqi (PyPI `qi` 3.1.5).
 
-Registers fake ALMotion, ALTextToSpeech, ALSpeakingMovement and ALAutonomousLife services
-on a standalone session and records every call (service, method, args) to a JSON file,
-rewritten after each call. The method signatures are NAOqi's (setAngles `(mmf)`,
-angleInterpolation `(mmmb)`, say `(s)`), so a client must find them through metaObject
-and encode its arguments as the real robot expects.
+Registers fake ALMotion, ALTextToSpeech, ALMemory, ALSpeakingMovement and ALAutonomousLife
+services on a standalone session and records every call (service, method, args, and `t`,
+the CLOCK_MONOTONIC time it arrived) to a JSON Lines file, one line a call, appended as
+it comes (a line `{"update": N, ...}` adds fields to call N once it returns). The method
+signatures are NAOqi's (setAngles `(mmf)`, angleInterpolation `(mmmb)`, say `(s)`), so a
+client must find them through metaObject and encode its arguments as the real robot
+expects.
 
-    fake_naoqi.py --url tcp://127.0.0.1:0 --record calls.json --ready ready.txt [--say-seconds S]
+    fake_naoqi.py --url tcp://127.0.0.1:0 --record calls.jsonl --ready ready.txt
+                  [--say-seconds S | --say-wpm W]
 
 Writes the endpoint it listens on to the `--ready` file once the services are registered.
-`angleInterpolation` blocks, as on the robot, until `killTasksUsingResources`/`killAll` is
-called or 20 s pass (then its record says `timed_out`); `say` blocks until
-`ALTextToSpeech.stopAll` or 20 s (or `--say-seconds`, a voice of that length). A client that waits for either reply before going on
-would hang there, which the records show.
+It is stateful, as a robot is, and outlives its clients: the joints follow each
+`angleInterpolation` over time (piecewise linear from where they were; `getAngles` reads
+them mid-motion; its record keeps the `start` pose), which returns when the motion ends or
+`killTasksUsingResources`/`killAll`/a newer motion stops it; `say` blocks until
+`ALTextToSpeech.stopAll` or 20 s (or `--say-seconds`, or `--say-wpm`: a voice of that
+length), and `ALMemory.getData("ALTextToSpeech/TextDone")` says 0 while it speaks, as
+NAOqi does; Autonomous Life's state and speaking movement's switch are kept (starting
+`solitary` and enabled). Non-finite numbers are recorded as strings ("nan", "inf").
 """
 import argparse
 import json
+import math
+import os
 import sys
 import threading
+import time
 
 import qi
 
 LOCK = threading.Lock()
-CALLS = []
+COUNT = 0
+RECORD = None
 ARGS = None
 
 
@@ -34,28 +45,35 @@ def to_json(value):
         return {str(k): to_json(v) for k, v in value.items()}
     if isinstance(value, bytes):
         return value.decode("utf-8", "replace")
+    if isinstance(value, float) and not math.isfinite(value):
+        # JSON has no NaN or infinity: a string, which a reader counts as not a number.
+        return str(value)
     return value
 
 
+def write_line(entry):
+    RECORD.write(json.dumps(entry, allow_nan=False) + "\n")
+    RECORD.flush()
+
+
 def record(service, method, *args, **extra):
+    """Appends one call, with the time it arrived (CLOCK_MONOTONIC, as the sink's)."""
+    global COUNT
     with LOCK:
-        entry = {"service": service, "method": method, "args": to_json(list(args))}
-        entry.update(extra)
-        CALLS.append(entry)
-        with open(ARGS.record + ".tmp", "w") as f:
-            json.dump(CALLS, f, indent=1)
-        import os
-        os.replace(ARGS.record + ".tmp", ARGS.record)
-        return len(CALLS) - 1
+        entry = {"service": service, "method": method, "args": to_json(list(args)),
+                 "t": time.monotonic()}
+        entry.update(to_json(extra))
+        write_line(entry)
+        COUNT += 1
+        return COUNT - 1
 
 
 def update(index, **extra):
+    """Adds fields to call `index` (a line {"update": index, ...} the reader merges)."""
     with LOCK:
-        CALLS[index].update(extra)
-        with open(ARGS.record + ".tmp", "w") as f:
-            json.dump(CALLS, f, indent=1)
-        import os
-        os.replace(ARGS.record + ".tmp", ARGS.record)
+        entry = {"update": index}
+        entry.update(to_json(extra))
+        write_line(entry)
 
 
 JOINTS = ["HeadYaw", "HeadPitch", "LShoulderPitch", "LShoulderRoll", "LElbowYaw",
@@ -63,14 +81,71 @@ JOINTS = ["HeadYaw", "HeadPitch", "LShoulderPitch", "LShoulderRoll", "LElbowYaw"
           "RElbowYaw", "RElbowRoll", "RWristYaw", "RHand"]
 
 
+class Interpolation:
+    """An angleInterpolation in progress: piecewise linear from the pose it started from
+    through its keyframes, as the robot's joints move."""
+
+    def __init__(self, start, names, angle_lists, time_lists):
+        self.t0 = time.monotonic()
+        self.start = dict(start)
+        self.keys = {}
+        for n, a, t in zip(names, angle_lists, time_lists):
+            a = a if isinstance(a, (list, tuple)) else [a]
+            t = t if isinstance(t, (list, tuple)) else [t]
+            self.keys[n] = list(zip(t, a))
+        self.end = max((k[-1][0] for k in self.keys.values() if k), default=0.0)
+        self.killed = threading.Event()
+
+    def angles_at(self, now):
+        elapsed = now - self.t0
+        out = dict(self.start)
+        for n, keys in self.keys.items():
+            prev_t, prev_a = 0.0, self.start.get(n, 0.0)
+            value = prev_a
+            for t, a in keys:
+                if elapsed >= t:
+                    value = a
+                    prev_t, prev_a = t, a
+                    continue
+                span = t - prev_t
+                f = (elapsed - prev_t) / span if span > 0 else 1.0
+                value = prev_a + (a - prev_a) * max(0.0, min(1.0, f))
+                break
+            out[n] = value
+        return out
+
+
 # Blocking methods must not hold up others (stopAll during say), as on the robot.
 @qi.multiThreaded()
 class ALMotion:
     def __init__(self):
-        self.angles = {name: 0.0 for name in JOINTS}
-        self.angles.update({"LShoulderPitch": 1.5, "RShoulderPitch": 1.5, "LHand": 0.6,
-                            "RHand": 0.6})
-        self.stop = threading.Event()
+        self.base = {name: 0.0 for name in JOINTS}
+        self.base.update({"LShoulderPitch": 1.5, "RShoulderPitch": 1.5, "LHand": 0.6,
+                          "RHand": 0.6})
+        self.task = None
+        self.lock = threading.Lock()
+
+    def _angles(self):
+        """Where the joints are now; settles a finished or killed task into the base."""
+        with self.lock:
+            return self._angles_locked()
+
+    def _angles_locked(self):
+        if self.task is None:
+            return dict(self.base)
+        now = time.monotonic()
+        angles = self.task.angles_at(now)
+        if self.task.killed.is_set() or now - self.task.t0 >= self.task.end:
+            self.base = angles
+            self.task = None
+        return angles
+
+    def _stop_task(self):
+        with self.lock:
+            if self.task is not None:
+                self.base = self.task.angles_at(time.monotonic())
+                self.task.killed.set()
+                self.task = None
 
     @qi.bind(qi.Void, ())
     def wakeUp(self):
@@ -82,39 +157,47 @@ class ALMotion:
 
     @qi.bind(qi.Void, (qi.Dynamic, qi.Dynamic, qi.Float))
     def setAngles(self, names, angles, fraction_max_speed):
+        # A streamed pose takes over from an interpolation on the same joints.
+        self._stop_task()
         record("ALMotion", "setAngles", names, angles, fraction_max_speed)
         names = [names] if isinstance(names, str) else names
         angles = [angles] if not isinstance(angles, (list, tuple)) else angles
-        for n, a in zip(names, angles):
-            self.angles[n] = a
+        with self.lock:
+            for n, a in zip(names, angles):
+                self.base[n] = a
 
     @qi.bind(qi.List(qi.Float), (qi.Dynamic, qi.Bool))
     def getAngles(self, names, use_sensors):
         record("ALMotion", "getAngles", names, use_sensors)
         names = [names] if isinstance(names, str) else names
-        return [self.angles.get(n, 0.0) for n in names]
+        angles = self._angles()
+        return [angles.get(n, 0.0) for n in names]
 
     @qi.bind(qi.Void, (qi.Dynamic, qi.Dynamic, qi.Dynamic, qi.Bool))
     def angleInterpolation(self, names, angle_lists, time_lists, is_absolute):
-        self.stop.clear()
+        # A new interpolation on the same joints replaces the one running, as on the robot.
+        with self.lock:
+            start = self._angles_locked()
+            if self.task is not None:
+                self.task.killed.set()
+            task = Interpolation(start, names, angle_lists, time_lists)
+            self.task = task
         index = record("ALMotion", "angleInterpolation", names, angle_lists, time_lists,
-                       is_absolute)
-        stopped = self.stop.wait(20.0)
-        update(index, timed_out=not stopped)
-        if not stopped:
-            return
-        for n, a in zip(names, angle_lists):
-            self.angles[n] = a[0] if isinstance(a, (list, tuple)) else a
+                       is_absolute, start=[start.get(n, 0.0) for n in JOINTS])
+        # Returns when the motion ends or is killed; 20 s at most.
+        stopped = task.killed.wait(min(task.end, 20.0))
+        update(index, timed_out=False, stopped=stopped, t_end=time.monotonic())
+        self._angles()
 
     @qi.bind(qi.Void, (qi.Dynamic,))
     def killTasksUsingResources(self, names):
         record("ALMotion", "killTasksUsingResources", names)
-        self.stop.set()
+        self._stop_task()
 
     @qi.bind(qi.Void, ())
     def killAll(self):
         record("ALMotion", "killAll")
-        self.stop.set()
+        self._stop_task()
 
     @qi.bind(qi.Void, (qi.String,))
     def fail(self, why):
@@ -126,22 +209,48 @@ class ALMotion:
 class ALTextToSpeech:
     def __init__(self):
         self.stop = threading.Event()
+        self.lock = threading.Lock()
+        self.speaking = 0
 
     @qi.bind(qi.Void, (qi.String,))
     def say(self, text):
         self.stop.clear()
         index = record("ALTextToSpeech", "say", text)
-        if ARGS.say_seconds is not None:
-            stopped = self.stop.wait(ARGS.say_seconds)
-            update(index, stopped=stopped)
-            return
-        stopped = self.stop.wait(20.0)
-        update(index, timed_out=not stopped)
+        with self.lock:
+            self.speaking += 1
+        try:
+            seconds = ARGS.say_seconds
+            if ARGS.say_wpm is not None:
+                seconds = len(text.split()) * 60.0 / ARGS.say_wpm
+            if seconds is not None:
+                stopped = self.stop.wait(seconds)
+                update(index, stopped=stopped, t_end=time.monotonic())
+                return
+            stopped = self.stop.wait(20.0)
+            update(index, timed_out=not stopped, t_end=time.monotonic())
+        finally:
+            with self.lock:
+                self.speaking -= 1
 
     @qi.bind(qi.Void, ())
     def stopAll(self):
         record("ALTextToSpeech", "stopAll")
         self.stop.set()
+
+
+class ALMemory:
+    """The one key the sink reads: NAOqi's `ALTextToSpeech/TextDone`, 1 when no text is
+    being said, 0 while one is."""
+
+    def __init__(self, tts):
+        self.tts = tts
+
+    @qi.bind(qi.Dynamic, (qi.String,))
+    def getData(self, key):
+        record("ALMemory", "getData", key)
+        if key == "ALTextToSpeech/TextDone":
+            return 0 if self.tts.speaking > 0 else 1
+        raise RuntimeError("ALMemory: no data for key " + key)
 
 
 class ALSpeakingMovement:
@@ -175,20 +284,22 @@ class ALAutonomousLife:
 
 
 def main():
-    global ARGS
+    global ARGS, RECORD
     parser = argparse.ArgumentParser()
     parser.add_argument("--url", default="tcp://127.0.0.1:0")
     parser.add_argument("--record", required=True)
     parser.add_argument("--ready", required=True)
     parser.add_argument("--say-seconds", type=float, default=None,
                         help="say returns after this long, as a voice would")
+    parser.add_argument("--say-wpm", type=float, default=None,
+                        help="say lasts as long as a voice of this many words a minute")
     ARGS = parser.parse_args()
-    with open(ARGS.record, "w") as f:
-        f.write("[]")
+    RECORD = open(ARGS.record, "w", buffering=1)
     app = qi.Application(["fake_naoqi"])
     session = qi.Session()
     session.listenStandalone(ARGS.url)
-    services = [("ALMotion", ALMotion()), ("ALTextToSpeech", ALTextToSpeech()),
+    tts = ALTextToSpeech()
+    services = [("ALMotion", ALMotion()), ("ALTextToSpeech", tts), ("ALMemory", ALMemory(tts)),
                 ("ALSpeakingMovement", ALSpeakingMovement()),
                 ("ALAutonomousLife", ALAutonomousLife())]
     for name, obj in services:
@@ -196,7 +307,6 @@ def main():
     endpoints = [str(e) for e in session.endpoints()]
     with open(ARGS.ready + ".tmp", "w") as f:
         f.write(endpoints[0] + "\n")
-    import os
     os.replace(ARGS.ready + ".tmp", ARGS.ready)
     print("fake_naoqi listening on", endpoints, flush=True)
     # Run until the test kills us or closes stdin.

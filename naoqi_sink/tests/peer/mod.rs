@@ -56,7 +56,7 @@ impl FakeNaoqi {
     /// [`FakeNaoqi::start`] with more of the script's options (`--say-seconds S`).
     pub fn start_with(python: &Path, url: &str, options: &[&str]) -> FakeNaoqi {
         let dir = tempfile::tempdir().unwrap();
-        let record = dir.path().join("calls.json");
+        let record = dir.path().join("calls.jsonl");
         let ready = dir.path().join("ready");
         let script = sink_dir().join("tests/peer/fake_naoqi.py");
         let child = Command::new(python)
@@ -85,13 +85,14 @@ impl FakeNaoqi {
         peer
     }
 
-    /// Every call recorded so far.
+    /// Every call recorded so far (see [`read_calls`]).
     pub fn calls(&self) -> Vec<Json> {
-        let text = std::fs::read_to_string(&self.record).unwrap_or_else(|_| "[]".into());
-        serde_json::from_str::<Json>(&text)
-            .ok()
-            .and_then(|j| j.as_array().cloned())
-            .unwrap_or_default()
+        read_calls(&self.record)
+    }
+
+    /// Whether the stand-in's process is still running.
+    pub fn alive(&mut self) -> bool {
+        matches!(self.child.try_wait(), Ok(None))
     }
 
     /// Calls of `service.method`.
@@ -129,6 +130,28 @@ impl Drop for FakeNaoqi {
     fn drop(&mut self) {
         self.kill();
     }
+}
+
+/// The calls in a record of `fake_naoqi.py` (JSON Lines, one call a line, a line
+/// `{"update": N, ...}` adding fields to call N), in arrival order. A line being written
+/// as it is read is left for the next read.
+pub fn read_calls(record: &Path) -> Vec<Json> {
+    let text = std::fs::read_to_string(record).unwrap_or_default();
+    let mut calls: Vec<Json> = Vec::new();
+    for line in text.lines() {
+        let Ok(Json::Object(entry)) = serde_json::from_str::<Json>(line) else {
+            continue;
+        };
+        match entry.get("update").and_then(Json::as_u64) {
+            Some(index) => {
+                if let Some(Json::Object(call)) = calls.get_mut(index as usize) {
+                    call.extend(entry.into_iter().filter(|(k, _)| k != "update"));
+                }
+            }
+            None => calls.push(Json::Object(entry)),
+        }
+    }
+    calls
 }
 
 /// Polls `f` until it yields (a readiness wait: the bound only stops a hung test).
