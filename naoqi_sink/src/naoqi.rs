@@ -421,7 +421,7 @@ impl NaoqiRobot {
             return Ok(self.now_ns >= adopted.expected_end_ns);
         }
         let done = match adopted.asked {
-            Some((at, done)) if self.now_ns < at + SPEECH_POLL_NS => done,
+            Some((at, done)) if self.now_ns < at + SPEECH_POLL_NS => return Ok(done),
             _ => {
                 let v = self.call(
                     Svc::Memory,

@@ -950,6 +950,24 @@ pub fn run(config: SinkConfig, url: &crate::backend::RobotUrl) -> anyhow::Result
     use gesticulate_runtime::services::{self, Delivery};
 
     config.validate()?;
+    let bus = Bus::new("sink")?;
+    // iceoryx2 installs its SIGTERM/SIGINT handler at its first wait: now, so that a stop
+    // asked while the robot is being prepared ends in the shutdown that restores it,
+    // rather than in the default action (death, the robot left as prepared).
+    bus.sleep(Duration::ZERO);
+    // The ports first: a failure there (a service a crashed node left half made) ends
+    // the sink before it has changed anything on the robot.
+    let speech = bus.speech_server()?;
+    let units = bus.units_client()?;
+    let poses = bus.subscriber(&services::POSE, Delivery::Newest)?;
+    // The sim draws the person it imitates.
+    let skeletons = match url {
+        crate::backend::RobotUrl::Sim { .. } => {
+            Some(bus.subscriber(&services::SKELETON, Delivery::Newest)?)
+        }
+        _ => None,
+    };
+    let mut publisher = bus.publisher(&services::ROBOT)?;
     let state = StateFile::for_graph(&config.robot);
     let opened = crate::backend::open_robot(
         url,
@@ -971,15 +989,6 @@ pub fn run(config: SinkConfig, url: &crate::backend::RobotUrl) -> anyhow::Result
     tracing::info!(robot = robot.name(), "preparing the robot");
     robot.prepare().context("cannot prepare the robot")?;
 
-    let bus = Bus::new("sink")?;
-    let speech = bus.speech_server()?;
-    let units = bus.units_client()?;
-    let poses = bus.subscriber(&services::POSE, Delivery::Newest)?;
-    let skeletons = match human_feed {
-        Some(_) => Some(bus.subscriber(&services::SKELETON, Delivery::Newest)?),
-        None => None,
-    };
-    let mut publisher = bus.publisher(&services::ROBOT)?;
     let clock = SystemClock;
     let units_timeout = Duration::from_secs_f32(config.units_timeout_s.max(0.1));
     let mut sink = Sink::new(config, robot, clock.now_ns());
