@@ -4,6 +4,7 @@
 use clap::{Parser, Subcommand};
 
 mod demo;
+mod soak;
 
 #[derive(Parser)]
 #[command(
@@ -58,6 +59,8 @@ enum Command {
     Eval(gesticulate_generator::cli::EvalArgs),
     /// Latency and throughput benchmarks.
     Bench(gesticulate_bench::cli::BenchArgs),
+    /// The demo graph against a stand-in robot while nodes are killed, with figures.
+    Soak(soak::SoakArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -83,6 +86,7 @@ fn main() -> std::process::ExitCode {
         Command::Train(a) => gesticulate_generator::cli::train(a),
         Command::Eval(a) => gesticulate_generator::cli::eval(a),
         Command::Bench(a) => gesticulate_bench::cli::bench(a),
+        Command::Soak(a) => soak::soak(a),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -12,5 +12,6 @@ pub mod robot;
 pub mod safety;
 pub mod sim;
 pub mod slicing;
+pub mod standin;
 pub mod timing;
 pub mod video;

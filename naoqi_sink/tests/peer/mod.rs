@@ -132,26 +132,11 @@ impl Drop for FakeNaoqi {
     }
 }
 
-/// The calls in a record of `fake_naoqi.py` (JSON Lines, one call a line, a line
-/// `{"update": N, ...}` adding fields to call N), in arrival order. A line being written
-/// as it is read is left for the next read.
+/// The calls in a record of `fake_naoqi.py`, in arrival order.
 pub fn read_calls(record: &Path) -> Vec<Json> {
-    let text = std::fs::read_to_string(record).unwrap_or_default();
-    let mut calls: Vec<Json> = Vec::new();
-    for line in text.lines() {
-        let Ok(Json::Object(entry)) = serde_json::from_str::<Json>(line) else {
-            continue;
-        };
-        match entry.get("update").and_then(Json::as_u64) {
-            Some(index) => {
-                if let Some(Json::Object(call)) = calls.get_mut(index as usize) {
-                    call.extend(entry.into_iter().filter(|(k, _)| k != "update"));
-                }
-            }
-            None => calls.push(Json::Object(entry)),
-        }
-    }
-    calls
+    gesticulate_naoqi_sink::standin::read_calls(
+        &std::fs::read_to_string(record).unwrap_or_default(),
+    )
 }
 
 /// Polls `f` until it yields (a readiness wait: the bound only stops a hung test).
