@@ -39,7 +39,7 @@ use anyhow::{bail, Context};
 use gesticulate_naoqi_sink::standin::read_calls;
 use gesticulate_runtime::bus::Bus;
 use gesticulate_runtime::clock::monotonic_ns;
-use gesticulate_runtime::launch::{LaunchFile, RunningGraph, SupervisorEvent};
+use gesticulate_runtime::launch::{Graph, LaunchFile, Registry, RunningGraph, SupervisorEvent};
 use gesticulate_runtime::msg::{RobotEventKind, SpeechRequest};
 use gesticulate_runtime::pepper::{PepperJoint, REST_POSE};
 use gesticulate_runtime::services::{self, Delivery};
@@ -713,7 +713,7 @@ fn median_max(mut v: Vec<f64>) -> (f64, f64) {
     (median, v[n - 1])
 }
 
-pub fn soak(args: SoakArgs) -> anyhow::Result<()> {
+pub fn soak(args: SoakArgs, registry: &Registry) -> anyhow::Result<()> {
     let python = args
         .python
         .clone()
@@ -747,7 +747,7 @@ pub fn soak(args: SoakArgs) -> anyhow::Result<()> {
         gesticulate_naoqi_sink::persist::STATE_DIR_ENV,
         work.join("sink-state"),
     );
-    let result = run(&args, &python, &work, &prefix);
+    let result = run(&args, registry, &python, &work, &prefix);
     if args.keep.is_none() {
         let _ = std::fs::remove_dir_all(&work);
     }
@@ -770,7 +770,13 @@ pub fn soak(args: SoakArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn run(args: &SoakArgs, python: &Path, work: &Path, prefix: &str) -> anyhow::Result<Json> {
+fn run(
+    args: &SoakArgs,
+    registry: &Registry,
+    python: &Path,
+    work: &Path,
+    prefix: &str,
+) -> anyhow::Result<Json> {
     let mut rng = Rng(args.seed);
     let mut robot = StandIn::start(python, work)?;
     tracing::info!(robot = %robot.url, "stand-in robot up");
@@ -810,7 +816,7 @@ fn run(args: &SoakArgs, python: &Path, work: &Path, prefix: &str) -> anyhow::Res
     units_thread(probe_rx, units_tx);
 
     let me = std::process::id();
-    let graph = RunningGraph::start(file, std::env::current_exe()?)?;
+    let graph = RunningGraph::start(Graph::new(file, registry)?, std::env::current_exe()?)?;
 
     // Up: the robot gets commands.
     let up_since = Instant::now();

@@ -30,6 +30,9 @@ pub const METAOBJECT_SIGNATURE: &str = "({I(Issss[(ss)<MetaMethodParameter,name,
 
 /// How long connecting and the login may take.
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(5);
+/// How many of a service's other endpoints are tried before falling back to the main
+/// connection (a robot lists two or three: loopback, its Wi-Fi and Ethernet addresses).
+const MAX_ENDPOINTS_TRIED: usize = 3;
 /// How long an ordinary (non-blocking on the robot) call may take.
 pub const CALL_TIMEOUT: Duration = Duration::from_secs(10);
 /// Silence on the socket after which TCP probes the robot, then the probes' interval and
@@ -204,7 +207,11 @@ pub fn call_message(id: u32, service: u32, object: u32, action: u32, payload: Ve
     )
 }
 
-/// The value a reply or error message carries; an Error becomes `Err(reason)`.
+/// How much of a peer's error message is kept.
+const REASON_CHARS: usize = 300;
+
+/// The value a reply or error message carries; an Error becomes `Err(reason)` (its text
+/// cut to [`REASON_CHARS`] characters).
 pub fn reply_value(
     message: &Message,
     returns: &Signature,
@@ -221,10 +228,15 @@ pub fn reply_value(
         }
         MessageKind::Error => {
             let v = value::decode_all(&dynamic, &message.payload)?;
-            Ok(Err(v
-                .as_str()
-                .map(str::to_string)
-                .unwrap_or_else(|| format!("{v:?}"))))
+            Ok(Err(v.as_str().map_or_else(
+                || {
+                    format!(
+                        "an error value of signature {}",
+                        super::signature::quoted(&v.undynamic().signature().to_string())
+                    )
+                },
+                |reason| super::shortened(reason, REASON_CHARS),
+            )))
         }
         MessageKind::Canceled => Ok(Err("canceled".into())),
         other => Ok(Err(format!("unexpected {other:?} message in reply"))),
@@ -594,7 +606,10 @@ fn read_loop(mut reader: Box<dyn Read + Send>, shared: &Shared) {
                 _ => {}
             },
             Err(e) if e.kind() == std::io::ErrorKind::UnexpectedEof => {
-                break "the peer closed the connection".to_string()
+                break match e.get_ref() {
+                    Some(detail) => format!("the peer closed the connection ({detail})"),
+                    None => "the peer closed the connection".to_string(),
+                };
             }
             Err(e) => break e.to_string(),
         }
@@ -859,7 +874,10 @@ impl Session {
             Ok(v) => ServiceInfo::from_value(&v).ok_or_else(|| QiError::Codec {
                 what: format!("ServiceInfo of {name}"),
                 source: CodecError::Mismatch {
-                    value: format!("{v:?}"),
+                    value: format!(
+                        "a value of signature {}",
+                        super::signature::quoted(&v.signature().to_string())
+                    ),
                     signature: m.returns.to_string(),
                 },
             })?,
@@ -897,7 +915,13 @@ impl Session {
             if let Some(c) = others.iter().find(|c| candidates.contains(c.endpoint())) {
                 return c.clone();
             }
-            for e in candidates.iter().filter(|e| e.tls == self.endpoint.tls) {
+            // A ServiceDirectory can list any number of endpoints: trying each for
+            // CONNECT_TIMEOUT would let a hostile one stall the sink for hours.
+            for e in candidates
+                .iter()
+                .filter(|e| e.tls == self.endpoint.tls)
+                .take(MAX_ENDPOINTS_TRIED)
+            {
                 if let Ok(c) = Connection::open(e, self.credentials.as_ref()) {
                     let c = Arc::new(c);
                     others.push(c.clone());
