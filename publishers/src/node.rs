@@ -72,7 +72,9 @@ pub struct SkeletonPlan {
     /// `None`: as fast as possible.
     pub speed: Option<f64>,
     pub looping: bool,
-    pub listen: String,
+    pub listen: std::net::SocketAddr,
+    /// `--allow`: the senders the udp source takes.
+    pub allow: crate::source::allow::AllowList,
     pub seed: u64,
     pub rate_hz: f64,
     pub frames: Option<u64>,
@@ -126,13 +128,7 @@ fn build_source(plan: &SkeletonPlan) -> anyhow::Result<Box<dyn SkeletonSource>> 
             Box::new(ReplaySource::new(frames, plan.looping))
         }
         SkeletonSourceKind::Udp => {
-            let addr = plan.listen.parse().with_context(|| {
-                format!(
-                    "--listen `{}` is not an address like 0.0.0.0:9870",
-                    plan.listen
-                )
-            })?;
-            let src = UdpSource::bind(addr, Duration::from_millis(100))?;
+            let src = UdpSource::bind(plan.listen, &plan.allow, Duration::from_millis(100))?;
             tracing::info!(
                 "listening for skeleton datagrams on udp://{}",
                 src.local_addr()?
@@ -250,7 +246,7 @@ fn run_synthetic_camera(plan: &CameraPlan) -> anyhow::Result<()> {
         let first = *first_capture.get_or_insert(capture_ns);
         let t = capture_ns.saturating_sub(first) as f64 * 1e-9;
         frames.publish(camera_header(layout, intrinsics, capture_ns), |bytes| {
-            render_frame(bytes, layout, &skeleton, &intrinsics, plan, t);
+            render_frame(bytes.zeroed_rest(), layout, &skeleton, &intrinsics, plan, t);
             Ok(())
         })?;
         published += 1;
@@ -298,7 +294,7 @@ fn run_opencv_camera(plan: &CameraPlan) -> anyhow::Result<()> {
         let mut ended = false;
         let header = camera_header(layout, intrinsics, clock.now_ns());
         let sent = frames.publish(header, |bytes| {
-            if !camera.read_into(bytes)? {
+            if !camera.read_into(bytes.zeroed_rest())? {
                 ended = true;
                 anyhow::bail!("end of stream");
             }
