@@ -7,6 +7,7 @@ use clap::{Command, FromArgMatches, Subcommand};
 mod demo;
 mod fuzz;
 mod roles;
+mod soak;
 
 // The tools: subcommands that are not nodes of a graph.
 #[derive(Subcommand)]
@@ -33,6 +34,8 @@ enum Tool {
     Bench(gesticulate_bench::cli::BenchArgs),
     /// Mutated inputs against every file reader and file command, in limited workers.
     Fuzz(fuzz::FuzzArgs),
+    /// The demo graph against the stand-in robot while random nodes are killed.
+    Soak(soak::SoakArgs),
 }
 
 impl Tool {
@@ -49,6 +52,7 @@ impl Tool {
             Tool::Eval(a) => gesticulate_generator::cli::eval(a),
             Tool::Bench(a) => gesticulate_bench::cli::bench(a, registry),
             Tool::Fuzz(a) => fuzz::fuzz(a),
+            Tool::Soak(a) => soak::soak(a, registry),
         }
     }
 }
