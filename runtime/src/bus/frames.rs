@@ -87,8 +87,10 @@ impl FramePublisher {
     /// through a [`ByteWriter`], and sends it. The loan is not zeroed first (that would
     /// cost a pass over the frame): `fill` writes every byte, front to back, and a frame
     /// it left incomplete is refused ([`BusError::Incomplete`]), never sent. A writer that
-    /// needs the whole frame as `&mut [u8]` (a decoder) takes
-    /// [`ByteWriter::zeroed_rest`]. A `capture_ns` of 0 is stamped with now.
+    /// needs the whole frame as `&mut [u8]` takes [`ByteWriter::zeroed_rest`] (a pass of
+    /// zeroes first); a decoder that writes in place from outside Rust can take
+    /// [`ByteWriter::rest_uninit`] and then promise, in `unsafe`, what it wrote
+    /// ([`ByteWriter::advance`]). A `capture_ns` of 0 is stamped with now.
     pub fn publish(
         &mut self,
         mut header: CameraHeader,

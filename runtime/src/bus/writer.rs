@@ -108,6 +108,27 @@ impl<'a> ByteWriter<'a> {
         unsafe { std::slice::from_raw_parts_mut(written.as_mut_ptr().cast(), written.len()) }
     }
 
+    /// The bytes not yet written, as uninitialised memory: for a writer outside Rust (a
+    /// decoder in C++) that fills them in place, followed by [`ByteWriter::advance`].
+    /// Safe, as nothing initialised can be de-initialised through it.
+    pub fn rest_uninit(&mut self) -> &mut [MaybeUninit<u8>] {
+        &mut self.buf[self.written..]
+    }
+
+    /// Counts the next `n` bytes of [`ByteWriter::rest_uninit`] as written.
+    ///
+    /// # Safety
+    ///
+    /// The caller promises that those `n` bytes (`rest_uninit()[..n]`, with
+    /// `n <= rest_uninit().len()`) have all been initialised since the writer last moved on.
+    pub unsafe fn advance(&mut self, n: usize) {
+        debug_assert!(
+            n <= self.buf.len() - self.written,
+            "advance past the message"
+        );
+        self.written = (self.written + n).min(self.buf.len());
+    }
+
     /// Zeroes what is not yet written and gives the whole message as bytes: for writers
     /// that need a `&mut [u8]` (a decoder writing a frame in place). Costs a pass over the
     /// unwritten part.
@@ -208,6 +229,20 @@ mod tests {
         assert_eq!(w.written(), 0);
         w.put(&[2, 3]).unwrap();
         assert_eq!(bytes, [2, 3, 1, 1]);
+    }
+
+    #[test]
+    fn bytes_written_in_place_count_once_advanced_over() {
+        let mut buf = uninit(4);
+        let mut w = ByteWriter::new(&mut buf);
+        w.put(&[1]).unwrap();
+        for (slot, byte) in w.rest_uninit()[..2].iter_mut().zip([2, 3]) {
+            slot.write(byte);
+        }
+        // SAFETY: the two bytes after the written one were initialised just above.
+        unsafe { w.advance(2) };
+        assert_eq!(w.written_mut(), &[1, 2, 3]);
+        assert_eq!(w.rest_uninit().len(), 1);
     }
 
     #[test]
