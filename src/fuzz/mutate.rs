@@ -120,10 +120,8 @@ fn huge_length(bytes: &mut [u8], fields: &[usize], rng: &mut Rng) {
     // A u32 field gets the low or the high half: u32::MAX or 0 where 2^32 was meant.
     let width = if rng.below(4) == 0 { 4 } else { 8 };
     let value = huge.to_le_bytes();
-    for k in 0..width {
-        if let Some(b) = bytes.get_mut(at + k) {
-            *b = value[k];
-        }
+    for (b, v) in bytes.iter_mut().skip(at).zip(&value[..width]) {
+        *b = *v;
     }
 }
 
