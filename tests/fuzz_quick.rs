@@ -64,3 +64,54 @@ fn a_thousand_inputs_per_target_fail_nowhere() {
     }
     assert!(stdout.contains("clean errors"), "{stdout}");
 }
+
+#[test]
+fn a_panic_an_abort_and_a_hang_are_counted_and_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let json = dir.path().join("self.json");
+    let out = gesticulate(
+        "fuzzs_",
+        &[
+            "fuzz",
+            "--target",
+            "selftest-panic",
+            "--target",
+            "selftest-abort",
+            "--target",
+            "selftest-hang",
+            "--count",
+            "3",
+            "--time-limit-s",
+            "1",
+            "--json",
+            json.to_str().unwrap(),
+        ],
+    )
+    .env("TMPDIR", dir.path())
+    .output()
+    .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(!out.status.success(), "{stdout}");
+    let results: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    for (t, kind) in results
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(["panics", "aborts", "hangs"])
+    {
+        assert_eq!(t["accepted"], 1, "{t}");
+        assert_eq!(t[kind], 2, "{t}");
+        let failures: Vec<u64> = t["failures"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|f| f["input"].as_u64().unwrap())
+            .collect();
+        assert_eq!(failures, [1, 2], "{t}");
+    }
+    assert!(
+        stdout.contains("selftest-panic input 1: panic: a panic on purpose"),
+        "{stdout}"
+    );
+}

@@ -18,6 +18,7 @@
 mod generator;
 mod mutate;
 mod recordings;
+mod selftest;
 
 use std::collections::BTreeMap;
 use std::io::{BufRead, BufReader, Read, Write};
@@ -127,6 +128,11 @@ fn all_targets() -> Vec<Target> {
     t
 }
 
+/// Targets run only when named: the runner's own check (a panic, an abort, a hang).
+fn named_only_targets() -> Vec<Target> {
+    selftest::targets()
+}
+
 /// Input `index` of a target.
 fn input(seeds: &[SeedInput], seed: u64, target: &str, index: usize) -> Vec<u8> {
     let s = &seeds[index % seeds.len()];
@@ -153,16 +159,22 @@ pub fn fuzz(args: FuzzArgs) -> anyhow::Result<()> {
         }
         return Ok(());
     }
+    let named_only = named_only_targets();
     for name in &args.target {
-        if !targets.iter().any(|t| t.name == name) {
+        if !targets.iter().chain(&named_only).any(|t| t.name == name) {
             let names: Vec<&str> = targets.iter().map(|t| t.name).collect();
             bail!("no fuzz target `{name}` (there are: {})", names.join(", "));
         }
     }
-    let chosen: Vec<&Target> = targets
-        .iter()
-        .filter(|t| args.target.is_empty() || args.target.iter().any(|n| n == t.name))
-        .collect();
+    let chosen: Vec<&Target> = if args.target.is_empty() {
+        targets.iter().collect()
+    } else {
+        targets
+            .iter()
+            .chain(&named_only)
+            .filter(|t| args.target.iter().any(|n| n == t.name))
+            .collect()
+    };
     if args.worker {
         let [target] = chosen.as_slice() else {
             bail!("a worker runs one target");
