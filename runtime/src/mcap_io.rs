@@ -89,7 +89,7 @@ pub enum McapIoError {
         has: String,
     },
     /// The file's record framing is broken: checked before the `mcap` crate sees it.
-    #[error("`{path}` is not valid MCAP: at byte {}: {}", .error.offset, .error.problem)]
+    #[error("cannot read `{path}` as MCAP: at byte {}: {}", .error.offset, .error.problem)]
     Framing { path: PathBuf, error: FramingError },
     /// The `mcap` crate panicked on the file (a bug of that crate, caught at the boundary).
     #[error("`{path}`: the MCAP reader failed on this file ({message})")]
