@@ -442,4 +442,23 @@ mod tests {
         let message = panic_message(outcome.unwrap_err().as_ref());
         assert!(message.contains("no entry found for key"), "{message}");
     }
+
+    #[test]
+    fn the_project_models_pass_the_check() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let mut paths = vec![
+            root.join("generator/models/default.onnx"),
+            root.join("publishers/models/pose_landmark_lite.onnx"),
+        ];
+        // The larger pose model, where the machine has it.
+        let full = root.join("../shared/models/pose_landmark_full.onnx");
+        if full.exists() {
+            paths.push(full);
+        }
+        for path in paths {
+            if let Err(e) = read_model(&path) {
+                panic!("{e}");
+            }
+        }
+    }
 }
