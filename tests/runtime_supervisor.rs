@@ -268,3 +268,84 @@ fn run_refuses_a_graph_with_a_gap_before_starting_anything() {
     assert!(!err.contains("started"), "nothing is started: {err}");
     assert!(!marker.exists(), "the recorder was started");
 }
+
+/// A recorder killed twice by SIGKILL and restarted by the supervisor: the run's
+/// recording is all there, in segments read back as one (issue: a restarted recorder
+/// used to start its file over).
+#[test]
+fn a_restarted_recorder_continues_the_recording_in_segments() {
+    let (prefix, _graph) = support::graph("gtseg");
+    let dir = tempfile::tempdir().unwrap();
+    let output = dir.path().join("run.mcap");
+    let launch = dir.path().join("graph.toml");
+    std::fs::write(
+        &launch,
+        format!(
+            "[[node]]\nname = \"skeleton\"\nrole = \"skeleton\"\nargs = [\"--source\", \"synthetic\", \"--rate\", \"50\"]\n\
+             [[node]]\nname = \"record\"\nrole = \"record\"\nargs = [\"--output\", \"{}\", \"gesticulate/skeleton\"]\n\
+             restart = \"always\"\nbackoff_ms = 50\n",
+            output.display()
+        ),
+    )
+    .unwrap();
+    let mut child = Command::new(EXE)
+        .arg("run")
+        .arg(&launch)
+        .env(PREFIX_ENV, &prefix)
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let lines = support::lines_of(child.stderr.take().unwrap());
+    let graph = StopOnDrop::new(child);
+    let pid_of = |line: &str| -> i32 {
+        line.split("(pid ")
+            .nth(1)
+            .and_then(|s| s.split(')').next())
+            .and_then(|s| s.parse().ok())
+            .expect("pid in the log line")
+    };
+    let wait_for = |pattern: &str| -> String {
+        let deadline = Instant::now() + Duration::from_secs(30);
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match lines.recv_timeout(left) {
+                Ok(l) if l.contains(pattern) => return l,
+                Ok(_) => {}
+                Err(_) => panic!("no log line with `{pattern}`"),
+            }
+        }
+    };
+    let mut pid = pid_of(&wait_for("started record (pid"));
+    for _ in 0..2 {
+        // Long enough for the recorder to have written a second's chunk.
+        std::thread::sleep(Duration::from_millis(1500));
+        // SAFETY: kill(2) takes plain integers and touches no memory of this process.
+        assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
+        pid = pid_of(&wait_for("restarted record (pid"));
+    }
+    std::thread::sleep(Duration::from_millis(1500));
+    drop(graph);
+    let segments = gesticulate_runtime::segments::segments(&output).unwrap();
+    assert_eq!(segments.len(), 3, "{segments:?}");
+    for s in &segments {
+        // Every segment, the killed ones too, is a whole MCAP file.
+        let bytes = std::fs::read(s).unwrap();
+        gesticulate_runtime::mcap_io::check_framing(&bytes)
+            .unwrap_or_else(|e| panic!("{}: {e}", s.display()));
+    }
+    let messages = gesticulate_runtime::mcap_io::read_messages(&output).unwrap();
+    let seqs: Vec<u64> = messages
+        .iter()
+        .map(|m| m.json["header"]["seq"].as_u64().expect("a header seq"))
+        .collect();
+    assert!(
+        seqs.windows(2).all(|w| w[0] < w[1]),
+        "in order across segments"
+    );
+    // About 4.5 s at 50 Hz, less what each kill cost (an unflushed second at most, and the
+    // restart): the first segment is not overwritten.
+    assert!(seqs.len() > 100, "{} messages", seqs.len());
+    let span = seqs.last().unwrap() - seqs.first().unwrap();
+    assert!(span > 150, "the recording spans the run: seq {seqs:?}");
+}

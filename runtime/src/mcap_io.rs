@@ -291,6 +291,12 @@ impl McapWriter {
         self.messages
     }
 
+    /// Ends the current chunk and writes it to the file, so that a recorder killed later
+    /// loses at most what came after (see [`crate::segments`]).
+    pub fn flush(&mut self) -> Result<(), McapIoError> {
+        self.writer.flush().map_err(|e| self.write_error(e))
+    }
+
     /// Writes the summary and indexes and closes the file.
     pub fn finish(mut self) -> Result<u64, McapIoError> {
         self.writer.finish().map_err(|e| self.write_error(e))?;
@@ -349,8 +355,27 @@ pub fn panic_message(payload: &(dyn std::any::Any + Send)) -> String {
         .unwrap_or_else(|| "a panic without a message".into())
 }
 
-/// Every message of a recording, in file order (the order they were received).
+/// Every message of a recording, in file order (the order they were received): the file
+/// and, when its recorder was restarted during the run, its later segments
+/// (`run.1.mcap`, `run.2.mcap`, ... see [`crate::segments`]), as one recording.
 pub fn read_messages(path: &Path) -> Result<Vec<RecordedMessage>, McapIoError> {
+    let segments = crate::segments::segments(path).map_err(|cause| McapIoError::Open {
+        path: path.to_path_buf(),
+        cause,
+    })?;
+    if segments.is_empty() {
+        // The file's own error (it does not exist, or cannot be read).
+        return read_file_messages(path);
+    }
+    let mut out = Vec::new();
+    for segment in &segments {
+        out.extend(read_file_messages(segment)?);
+    }
+    Ok(out)
+}
+
+/// Every message of one MCAP file.
+pub fn read_file_messages(path: &Path) -> Result<Vec<RecordedMessage>, McapIoError> {
     let bytes = read_checked(path)?;
     catching_panics(path, || decode_messages(&bytes, path))
 }

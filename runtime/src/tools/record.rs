@@ -1,12 +1,15 @@
 //! `record`: services to an MCAP file.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Duration;
+
+use anyhow::Context as _;
 
 use super::{seconds, AnySubscriber, CameraForm, Received, Service, ToolError};
 use crate::bus::{Bus, Flow, Stopped, Wakeable};
 use crate::clock::monotonic_ns;
 use crate::mcap_io::McapWriter;
+use crate::segments;
 use crate::services::Delivery;
 
 /// Arguments of `gesticulate record`.
@@ -50,8 +53,41 @@ pub fn recorded_services(names: &[String], camera: bool) -> Result<Vec<Service>,
     Ok(unique)
 }
 
+/// How often the file gets what was recorded (a chunk ends): a recorder killed loses at
+/// most this much of the run.
+const FLUSH_EVERY: Duration = Duration::from_secs(1);
+
+/// Whether this process is a restart of a recorder the supervisor started before.
+fn restarted() -> bool {
+    std::env::var(crate::launch::RESTARTS_ENV)
+        .ok()
+        .and_then(|n| n.parse::<u32>().ok())
+        .is_some_and(|n| n > 0)
+}
+
+/// Where this recorder writes: the output itself, or after a restart the recording's next
+/// segment, once the segment the killed recorder left is closed.
+fn segment_to_write(output: &Path, restarted: bool) -> anyhow::Result<PathBuf> {
+    if restarted {
+        if let Some(last) = segments::segments(output)?.last() {
+            match segments::close_killed_segment(last) {
+                Ok(Some(cut)) => tracing::warn!(
+                    "{} ended early (its recorder was killed): closed it, {cut} bytes of an unfinished chunk dropped",
+                    last.display()
+                ),
+                Ok(None) => {}
+                Err(e) => tracing::warn!("cannot close the killed recorder's segment: {e}"),
+            }
+        }
+    }
+    segments::segment_to_write(output, restarted)
+        .with_context(|| format!("choosing the segment of {}", output.display()))
+}
+
 /// Runs `gesticulate record`: every message of the chosen services to MCAP until
-/// Ctrl-C, SIGTERM or `--duration`; the file is always closed with its summary.
+/// Ctrl-C, SIGTERM or `--duration`; the file is always closed with its summary. A
+/// recorder the supervisor restarts continues the run's recording in a new segment
+/// ([`crate::segments`]) instead of starting the file over.
 pub fn record(args: RecordArgs) -> anyhow::Result<()> {
     let chosen = recorded_services(&args.services, args.camera)?;
     let duration = seconds("duration", args.duration)?;
@@ -59,7 +95,8 @@ pub fn record(args: RecordArgs) -> anyhow::Result<()> {
     let camera = CameraForm::Jpeg {
         quality: args.jpeg_quality,
     };
-    let mut writer = McapWriter::create(&args.output)?;
+    let output = segment_to_write(&args.output, restarted())?;
+    let mut writer = McapWriter::create(&output)?;
     let mut subs = Vec::new();
     for service in &chosen {
         let sub = AnySubscriber::open(&bus, *service, Delivery::Lossless, camera)?;
@@ -86,23 +123,21 @@ pub fn record(args: RecordArgs) -> anyhow::Result<()> {
         Ok(())
     };
     let names: Vec<&str> = chosen.iter().map(|s| s.name()).collect();
-    eprintln!(
-        "recording {} to {}",
-        names.join(", "),
-        args.output.display()
-    );
+    eprintln!("recording {} to {}", names.join(", "), output.display());
     let sources: Vec<&dyn Wakeable> = subs.iter().map(|(s, _)| s.source()).collect();
     let start = monotonic_ns();
-    let result = bus.run(
-        &sources,
-        duration.map(|_| Duration::from_millis(100)),
-        |_| {
-            drain(&mut writer)?;
-            let done = duration
-                .is_some_and(|d| monotonic_ns().saturating_sub(start) >= d.as_nanos() as u64);
-            Ok(if done { Flow::Stop } else { Flow::Continue })
-        },
-    );
+    let mut flushed = start;
+    let result = bus.run(&sources, Some(Duration::from_millis(100)), |_| {
+        drain(&mut writer)?;
+        let now = monotonic_ns();
+        if now.saturating_sub(flushed) >= FLUSH_EVERY.as_nanos() as u64 {
+            writer.flush()?;
+            flushed = now;
+        }
+        let done =
+            duration.is_some_and(|d| monotonic_ns().saturating_sub(start) >= d.as_nanos() as u64);
+        Ok(if done { Flow::Stop } else { Flow::Continue })
+    });
     // Whatever stopped the loop, keep what is still buffered and close the file properly.
     let drained = drain(&mut writer);
     let count = writer.finish()?;
@@ -110,7 +145,7 @@ pub fn record(args: RecordArgs) -> anyhow::Result<()> {
     drained?;
     eprintln!(
         "recorded {count} messages to {}{}",
-        args.output.display(),
+        output.display(),
         if stopped == Stopped::BySignal {
             " (stopped by signal)"
         } else {
