@@ -15,7 +15,7 @@ pub fn cleanup_stale_resources(config: &Config) -> usize {
 /// What [`clean_dead_nodes`] found.
 struct NodeCensus {
     cleaned: usize,
-    /// Nodes alive, or whose state this process cannot tell.
+    /// Nodes alive, or that this process may not inspect (another user's).
     others: usize,
 }
 
@@ -31,6 +31,10 @@ fn clean_dead_nodes(config: &Config) -> NodeCensus {
                     census.cleaned += 1;
                 }
             }
+            // Half made or half removed (its process was killed between two of iceoryx2's
+            // files): no process owns it, and iceoryx2 cannot clean it
+            // ([`remove_orphan_node_files`] does, once the graph has ended).
+            NodeState::Undefined(_) => {}
             _ => census.others += 1,
         }
         CallbackProgression::Continue
@@ -47,7 +51,66 @@ pub fn remove_graph_leftovers(config: &Config) -> bool {
     if clean_dead_nodes(config).others > 0 {
         return false;
     }
-    remove_global_mgmt_segment(config).is_ok()
+    let orphans = remove_orphan_node_files(config);
+    remove_global_mgmt_segment(config).is_ok() && orphans.is_ok()
+}
+
+/// Removes the node files of the graph of `config` from iceoryx2's node directory
+/// (`/tmp/iceoryx2/nodes`): what a node killed while it was being created or removed
+/// leaves there (its details before its monitor exists, a monitor without its owner),
+/// which iceoryx2's listing cannot see as dead and so never cleans. Call it only once no
+/// node of the graph is alive ([`remove_graph_leftovers`]): then every such file is an
+/// orphan. Returns how many files went.
+fn remove_orphan_node_files(config: &Config) -> std::io::Result<usize> {
+    let prefix = config.global.prefix.to_string();
+    let dir = std::path::PathBuf::from(config.global.node_dir().to_string());
+    let mut removed = 0;
+    let entries = match std::fs::read_dir(&dir) {
+        Ok(e) => e,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
+        Err(e) => return Err(e),
+    };
+    for entry in entries {
+        let entry = entry?;
+        let path = entry.path();
+        if entry.file_type()?.is_dir() {
+            // A node's own folder, named by its id: its files carry the graph's prefix.
+            let mut left = 0;
+            for file in std::fs::read_dir(&path)? {
+                let file = file?;
+                if is_node_file(&file.file_name().to_string_lossy(), &prefix) {
+                    std::fs::remove_file(file.path())?;
+                    removed += 1;
+                } else {
+                    left += 1;
+                }
+            }
+            if left == 0 {
+                let _ = std::fs::remove_dir(&path);
+            }
+        } else if is_node_file(&entry.file_name().to_string_lossy(), &prefix) {
+            std::fs::remove_file(&path)?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
+}
+
+/// Whether `file` is one of iceoryx2's node files of the graph of `prefix`:
+/// `<prefix>node.details`, or `<prefix><id or hash>.<kind>` with a node id (decimal) or a
+/// service hash (hex) of at least 20 digits. The long id keeps the files of another graph
+/// whose prefix merely starts with `prefix` (`gstc_` and `gstc_abc_`) from matching.
+fn is_node_file(file: &str, prefix: &str) -> bool {
+    let Some(rest) = file.strip_prefix(prefix) else {
+        return false;
+    };
+    if rest.ends_with("node.details") && rest.len() == "node.details".len() {
+        return true;
+    }
+    let Some((id, kind)) = rest.split_once('.') else {
+        return false;
+    };
+    id.len() >= 20 && id.bytes().all(|b| b.is_ascii_hexdigit()) && !kind.is_empty()
 }
 
 /// Where Linux keeps POSIX shared memory, and so iceoryx2's `ipc` segments.
@@ -186,6 +249,29 @@ mod tests {
     use super::*;
 
     const HASH: &str = "9204dd183d1c4d8e1ff592a30766ffa6765aa8b5";
+
+    #[test]
+    fn node_files_of_a_prefix_are_recognised_by_their_names() {
+        let p = "gtbig1_";
+        for file in [
+            "gtbig1_node.details",
+            "gtbig1_1109194563616681491293783721418.node_monitor",
+            "gtbig1_13944156900059116018168710038988.node_monitor_owner_lock",
+            "gtbig1_1822247764358055892891874629027.port_tag",
+            "gtbig1_063c471bcb6dddeda12a56e154d3c19b51474950.service_tag",
+        ] {
+            assert!(is_node_file(file, p), "{file}");
+        }
+        for file in [
+            "gtbig1_abc_node.details",
+            "gtbig1_abc_1109194563616681491293783721418.node_monitor",
+            "other_node.details",
+            "gtbig1_123.port_tag",
+            "gtbig1_1109194563616681491293783721418",
+        ] {
+            assert!(!is_node_file(file, p), "{file}");
+        }
+    }
 
     #[test]
     fn the_global_segment_of_a_prefix_is_recognised_by_its_name() {
