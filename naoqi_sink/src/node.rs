@@ -300,10 +300,14 @@ impl Sink {
             }
             return;
         }
-        let filtered = filter_trajectory(&start, &rest, self.config.speed_cap);
+        let mut filtered = filter_trajectory(&start, &rest, self.config.speed_cap);
         if !filtered.trajectory.poses.is_empty() {
-            // The dead sink's trajectory may still run on the robot: this one takes over.
-            let _ = self.robot.stop_motion();
+            // The dead sink's trajectory may still run on the robot: this one takes over,
+            // from where the robot has got to.
+            filtered = match self.refit_from_robot(filtered) {
+                Ok(f) => f,
+                Err(e) => return self.robot_failed(e, now_ns, out),
+            };
             if let Err(e) = self.robot.start_trajectory(&filtered.trajectory) {
                 return self.robot_failed(e, now_ns, out);
             }
@@ -718,9 +722,13 @@ impl Sink {
                 (filter_trajectory(&start, &rest, self.config.speed_cap), 0)
             }
         };
-        if self.imitating() {
-            let _ = self.robot.stop_motion();
-        }
+        let filtered = match self.refit_from_robot(filtered) {
+            Ok(f) => f,
+            Err(e) => {
+                self.queue.push_front(q);
+                return self.robot_failed(e, now_ns, out);
+            }
+        };
         if let Err(e) = self.robot.start_trajectory(&filtered.trajectory) {
             self.queue.push_front(q);
             return self.robot_failed(e, now_ns, out);
@@ -800,7 +808,10 @@ impl Sink {
         else {
             return;
         };
-        let _ = self.robot.stop_motion();
+        let filtered = match self.refit_from_robot(filtered) {
+            Ok(f) => f,
+            Err(e) => return self.robot_failed(e, now_ns, out),
+        };
         if let Err(e) = self.robot.start_trajectory(&filtered.trajectory) {
             return self.robot_failed(e, now_ns, out);
         }
@@ -826,6 +837,20 @@ impl Sink {
             s.speech_end_ns = s.speech_end_ns.max(extended_to);
         }
         self.persist();
+    }
+
+    /// Stops what the robot does and filters `planned` again from where it is then.
+    /// Planning waits for the generator (seconds, when it is being restarted) while the
+    /// robot goes on moving: a trajectory planned from the pose read before would start
+    /// with a jump from where the robot has got to since.
+    fn refit_from_robot(&mut self, planned: Filtered) -> Result<Filtered, RobotError> {
+        let _ = self.robot.stop_motion();
+        let here = safe_pose(&self.robot.current_pose()?).0;
+        let mut refit = filter_trajectory(&here, &planned.trajectory, self.config.speed_cap);
+        for (total, before) in refit.clamped.iter_mut().zip(&planned.clamped) {
+            *total = (*total).max(*before);
+        }
+        Ok(refit)
     }
 
     /// Starts a gentle move to rest as utterance `id` (0: no utterance). False when the
