@@ -12,8 +12,10 @@
 //!   junctions when units are played one after another, as the sink does.
 //! - Share of values outside Pepper's limits.
 //!
-//! Linear algebra is a cyclic Jacobi eigen-decomposition in f64, enough for 56 x 56.
+//! Linear algebra (covariances, symmetric square roots, eigenvalues) is faer's, in f64.
 
+use faer::linalg::matmul::matmul;
+use faer::{Accum, Mat, MatRef, Par, Side};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
@@ -42,132 +44,77 @@ fn distance(a: &[f32], b: &[f32]) -> f64 {
 }
 
 /// Mean and covariance (divided by n - 1) of a set.
-pub fn mean_covariance(set: &[f32]) -> (Vec<f64>, Vec<f64>) {
-    let n = count(set).max(1);
+pub fn mean_covariance(set: &[f32]) -> (Vec<f64>, Mat<f64>) {
+    let n = count(set);
     let mut mean = vec![0.0; D];
     for r in rows(set) {
         for (m, v) in mean.iter_mut().zip(r) {
             *m += *v as f64 / n as f64;
         }
     }
-    let mut cov = vec![0.0; D * D];
-    for r in rows(set) {
-        for i in 0..D {
-            let di = r[i] as f64 - mean[i];
-            for j in i..D {
-                cov[i * D + j] += di * (r[j] as f64 - mean[j]);
-            }
-        }
-    }
+    let centred = Mat::from_fn(n, D, |i, j| set[i * D + j] as f64 - mean[j]);
+    let mut cov = Mat::zeros(D, D);
     let denom = (n.max(2) - 1) as f64;
-    for i in 0..D {
-        for j in i..D {
-            let v = cov[i * D + j] / denom;
-            cov[i * D + j] = v;
-            cov[j * D + i] = v;
-        }
-    }
+    matmul(
+        cov.as_mut(),
+        Accum::Replace,
+        centred.transpose(),
+        centred.as_ref(),
+        1.0 / denom,
+        Par::Seq,
+    );
     (mean, cov)
 }
 
-/// Eigenvalues and eigenvectors (columns of the returned `n x n`) of a symmetric matrix,
-/// by cyclic Jacobi rotations.
-pub fn symmetric_eigen(matrix: &[f64], n: usize) -> (Vec<f64>, Vec<f64>) {
-    let mut a = matrix.to_vec();
-    let mut v = vec![0.0; n * n];
-    for i in 0..n {
-        v[i * n + i] = 1.0;
-    }
-    for _sweep in 0..100 {
-        let off: f64 = (0..n)
-            .flat_map(|i| (0..n).filter(move |&j| j != i).map(move |j| (i, j)))
-            .map(|(i, j)| a[i * n + j] * a[i * n + j])
-            .sum();
-        let scale: f64 = (0..n).map(|i| a[i * n + i] * a[i * n + i]).sum::<f64>() + 1e-300;
-        if off <= 1e-24 * scale {
-            break;
-        }
-        for p in 0..n {
-            for q in p + 1..n {
-                let apq = a[p * n + q];
-                if apq.abs() < 1e-300 {
-                    continue;
-                }
-                let theta = (a[q * n + q] - a[p * n + p]) / (2.0 * apq);
-                let t = theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt());
-                let t = if theta == 0.0 { 1.0 } else { t };
-                let c = 1.0 / (t * t + 1.0).sqrt();
-                let s = t * c;
-                for k in 0..n {
-                    let (akp, akq) = (a[k * n + p], a[k * n + q]);
-                    a[k * n + p] = c * akp - s * akq;
-                    a[k * n + q] = s * akp + c * akq;
-                }
-                for k in 0..n {
-                    let (apk, aqk) = (a[p * n + k], a[q * n + k]);
-                    a[p * n + k] = c * apk - s * aqk;
-                    a[q * n + k] = s * apk + c * aqk;
-                }
-                for k in 0..n {
-                    let (vkp, vkq) = (v[k * n + p], v[k * n + q]);
-                    v[k * n + p] = c * vkp - s * vkq;
-                    v[k * n + q] = s * vkp + c * vkq;
-                }
-            }
-        }
-    }
-    ((0..n).map(|i| a[i * n + i]).collect(), v)
-}
-
 /// The symmetric square root of a positive semi-definite matrix (negative eigenvalues
-/// from rounding are taken as zero).
-pub fn sqrt_psd(matrix: &[f64], n: usize) -> Vec<f64> {
-    let (values, vectors) = symmetric_eigen(matrix, n);
-    let mut out = vec![0.0; n * n];
-    for (k, &lambda) in values.iter().enumerate() {
-        let s = lambda.max(0.0).sqrt();
-        for i in 0..n {
-            let vik = vectors[i * n + k] * s;
-            for j in 0..n {
-                out[i * n + j] += vik * vectors[j * n + k];
-            }
-        }
-    }
-    out
+/// from rounding are taken as zero). Fails only when the eigen-decomposition does not
+/// converge, which takes non-finite values.
+pub fn sqrt_psd(matrix: MatRef<'_, f64>) -> Result<Mat<f64>, faer::linalg::evd::EvdError> {
+    let eigen = matrix.self_adjoint_eigen(Side::Lower)?;
+    let (vectors, values) = (eigen.U(), eigen.S().column_vector());
+    let scaled = Mat::from_fn(matrix.nrows(), matrix.ncols(), |i, k| {
+        vectors[(i, k)] * values[k].max(0.0).sqrt()
+    });
+    Ok(scaled * vectors.transpose())
 }
 
-fn matmul(a: &[f64], b: &[f64], n: usize) -> Vec<f64> {
-    let mut out = vec![0.0; n * n];
-    for i in 0..n {
-        for k in 0..n {
-            let aik = a[i * n + k];
-            for j in 0..n {
-                out[i * n + j] += aik * b[k * n + j];
-            }
-        }
-    }
-    out
+/// `tr((S1^½ S2 S1^½)^½)`, the cross term of the Fréchet distance.
+fn trace_root_product(
+    s1: MatRef<'_, f64>,
+    s2: MatRef<'_, f64>,
+) -> Result<f64, faer::linalg::evd::EvdError> {
+    let root = sqrt_psd(s1)?;
+    let middle = &root * s2 * &root;
+    // Symmetrise against rounding before the eigen-decomposition.
+    let sym = Mat::from_fn(middle.nrows(), middle.ncols(), |i, j| {
+        0.5 * (middle[(i, j)] + middle[(j, i)])
+    });
+    let values = sym.self_adjoint_eigenvalues(Side::Lower)?;
+    Ok(values.iter().map(|v| v.max(0.0).sqrt()).sum())
 }
 
-/// Fréchet distance between the Gaussians fitted to two sets:
-/// `|m1 - m2|² + tr(S1 + S2 - 2 (S1^½ S2 S1^½)^½)`.
+/// Fréchet distance between two Gaussians of any dimension:
+/// `|m1 - m2|² + tr(S1 + S2 - 2 (S1^½ S2 S1^½)^½)`; NaN when the covariances hold
+/// non-finite values (the eigen-decomposition does not converge).
+pub fn frechet_distance_of_gaussians(
+    m1: &[f64],
+    s1: MatRef<'_, f64>,
+    m2: &[f64],
+    s2: MatRef<'_, f64>,
+) -> f64 {
+    let mean_term: f64 = m1.iter().zip(m2).map(|(x, y)| (x - y) * (x - y)).sum();
+    let Ok(trace_root) = trace_root_product(s1, s2) else {
+        return f64::NAN;
+    };
+    let trace = |s: MatRef<'_, f64>| s.diagonal().column_vector().iter().sum::<f64>();
+    (mean_term + trace(s1) + trace(s2) - 2.0 * trace_root).max(0.0)
+}
+
+/// Fréchet distance between the Gaussians fitted to two sets.
 pub fn frechet_distance(a: &[f32], b: &[f32]) -> f64 {
     let (ma, sa) = mean_covariance(a);
     let (mb, sb) = mean_covariance(b);
-    let mean_term: f64 = ma.iter().zip(&mb).map(|(x, y)| (x - y) * (x - y)).sum();
-    let root_a = sqrt_psd(&sa, D);
-    let middle = matmul(&matmul(&root_a, &sb, D), &root_a, D);
-    // Symmetrise against rounding before the eigen-decomposition.
-    let mut sym = middle.clone();
-    for i in 0..D {
-        for j in 0..D {
-            sym[i * D + j] = 0.5 * (middle[i * D + j] + middle[j * D + i]);
-        }
-    }
-    let (values, _) = symmetric_eigen(&sym, D);
-    let trace_root: f64 = values.iter().map(|v| v.max(0.0).sqrt()).sum();
-    let trace = |s: &[f64]| (0..D).map(|i| s[i * D + i]).sum::<f64>();
-    (mean_term + trace(&sa) + trace(&sb) - 2.0 * trace_root).max(0.0)
+    frechet_distance_of_gaussians(&ma, sa.as_ref(), &mb, sb.as_ref())
 }
 
 /// Median of all pairwise distances of a set (subsampled to at most 1000 units).
@@ -308,10 +255,11 @@ pub fn random_training_units(train: &[f32], n: usize, seed: u64) -> Vec<f32> {
     out
 }
 
-/// Samples of a Gaussian fitted to the training units.
+/// Samples of a Gaussian fitted to the training units (NaN if their covariance holds
+/// non-finite values, which `dataset::read_units` refuses).
 pub fn gaussian_units(train: &[f32], n: usize, seed: u64) -> Vec<f32> {
     let (mean, cov) = mean_covariance(train);
-    let root = sqrt_psd(&cov, D);
+    let root = sqrt_psd(cov.as_ref()).unwrap_or_else(|_| Mat::full(D, D, f64::NAN));
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let mut out = Vec::with_capacity(n * D);
     let mut z = [0.0f64; D];
@@ -322,7 +270,7 @@ pub fn gaussian_units(train: &[f32], n: usize, seed: u64) -> Vec<f32> {
             *v = (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
         }
         for i in 0..D {
-            let x: f64 = mean[i] + (0..D).map(|k| root[i * D + k] * z[k]).sum::<f64>();
+            let x: f64 = mean[i] + (0..D).map(|k| root[(i, k)] * z[k]).sum::<f64>();
             out.push(x as f32);
         }
     }
@@ -433,19 +381,96 @@ mod tests {
     }
 
     #[test]
-    fn jacobi_reconstructs_a_symmetric_matrix() {
+    fn square_root_squares_back_to_the_matrix() {
         let n = 5;
-        let mut m = vec![0.0; n * n];
+        let m = Mat::from_fn(n, n, |i, j| {
+            1.0 / (1 + i + j) as f64 + if i == j { 1.0 } else { 0.0 }
+        });
+        let root = sqrt_psd(m.as_ref()).unwrap();
+        let back = &root * &root;
         for i in 0..n {
             for j in 0..n {
-                m[i * n + j] = 1.0 / (1 + i + j) as f64 + if i == j { 1.0 } else { 0.0 };
+                assert!((back[(i, j)] - m[(i, j)]).abs() < 1e-9, "{i} {j}");
+                assert!(
+                    (root[(i, j)] - root[(j, i)]).abs() < 1e-12,
+                    "symmetric root"
+                );
             }
         }
-        let root = sqrt_psd(&m, n);
-        let back = matmul(&root, &root, n);
-        for (a, b) in back.iter().zip(&m) {
-            assert!((a - b).abs() < 1e-9, "{a} vs {b}");
-        }
+    }
+
+    /// 2 x 2 Gaussians whose covariances do not commute, against the closed form
+    /// `tr (S1^½ S2 S1^½)^½ = sqrt(tr(S1 S2) + 2 sqrt(det S1 det S2))` (a 2 x 2 matrix M
+    /// with eigenvalues a, b has `(sqrt a + sqrt b)² = tr M + 2 sqrt(det M)`).
+    #[test]
+    fn frechet_of_non_commuting_gaussians_matches_the_closed_form() {
+        let s1 = faer::mat![[2.0, 0.6], [0.6, 1.0f64]];
+        let s2 = faer::mat![[0.5, -0.3], [-0.3, 1.5f64]];
+        let (m1, m2) = ([0.1, -0.2], [0.4, 0.2]);
+        let det = |s: &Mat<f64>| s[(0, 0)] * s[(1, 1)] - s[(0, 1)] * s[(1, 0)];
+        let product = &s1 * &s2;
+        let trace_root =
+            (product[(0, 0)] + product[(1, 1)] + 2.0 * (det(&s1) * det(&s2)).sqrt()).sqrt();
+        let want = 0.3f64.powi(2) + 0.4f64.powi(2) + 3.0 + 2.0 - 2.0 * trace_root;
+        let got = frechet_distance_of_gaussians(&m1, s1.as_ref(), &m2, s2.as_ref());
+        assert!((got - want).abs() < 1e-12, "{got} vs {want}");
+        // Symmetric in its arguments, and 0 for one Gaussian against itself.
+        let back = frechet_distance_of_gaussians(&m2, s2.as_ref(), &m1, s1.as_ref());
+        assert!((back - want).abs() < 1e-12, "{back} vs {want}");
+        assert!(frechet_distance_of_gaussians(&m1, s1.as_ref(), &m1, s1.as_ref()) < 1e-12);
+    }
+
+    #[test]
+    fn frechet_of_a_scaled_set_is_the_scaled_trace() {
+        // Scaling a set about its mean by c scales its covariance by c²: the distance is
+        // (1 - c)² tr(S), whatever the correlations in S.
+        let a = mixed(&gaussian_set(300, 0.1, 7));
+        let (mean, cov) = mean_covariance(&a);
+        let c = 0.6f32;
+        let scaled: Vec<f32> = a
+            .iter()
+            .enumerate()
+            .map(|(i, v)| mean[i % D] as f32 + c * (v - mean[i % D] as f32))
+            .collect();
+        let trace: f64 = (0..D).map(|i| cov[(i, i)]).sum();
+        let want = (1.0 - c as f64).powi(2) * trace;
+        let got = frechet_distance(&a, &scaled);
+        assert!((got - want).abs() < 1e-5 * want, "{got} vs {want}");
+    }
+
+    /// Units whose values are correlated with their neighbours (a full covariance).
+    fn mixed(set: &[f32]) -> Vec<f32> {
+        set.chunks_exact(D)
+            .flat_map(|r| {
+                (0..D)
+                    .map(|j| r[j] + 0.8 * r[(j + 1) % D] - 0.5 * r[(j + 7) % D])
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    }
+
+    /// The values the cyclic Jacobi eigen-decomposition gave before faer replaced it.
+    #[test]
+    fn frechet_and_gaussian_baseline_match_the_jacobi_values() {
+        let a = gaussian_set(200, 0.0, 1);
+        let same = gaussian_set(200, 0.0, 2);
+        let shifted = gaussian_set(300, 0.3, 3);
+        let mixed = mixed(&same);
+        let close = |got: f64, want: f64| {
+            assert!((got - want).abs() < 1e-9 * want, "{got} vs {want}");
+        };
+        close(frechet_distance(&a, &same), 8.827_241_798_137_63e-2);
+        close(frechet_distance(&a, &shifted), 5.133_927_326_308_542);
+        close(frechet_distance(&a, &mixed), 1.522_512_144_957_406_8);
+        close(frechet_distance(&mixed, &shifted), 3.662_218_612_688_566_7);
+        let g = gaussian_units(&mixed, 3, 6);
+        let sum: f64 = g.iter().map(|v| *v as f64).sum();
+        assert!((sum - 61.302_351_171_616_46).abs() < 1e-4, "{sum}");
+        let first = [-0.31030425f32, -0.12843917, 0.014327653, 0.3153305];
+        assert!(
+            g.iter().zip(first).all(|(x, y)| (x - y).abs() < 1e-6),
+            "{g:?}"
+        );
     }
 
     #[test]
@@ -457,7 +482,7 @@ mod tests {
         assert!(frechet_distance(&a, &same) < 0.1 * frechet_distance(&a, &shifted));
         assert!(mmd2(&a, &same, bw).abs() < 0.1 * mmd2(&a, &shifted, bw));
         // Fréchet of the same set is ~0; with only the mean moved it is |Δm|² = 56 * 0.09.
-        assert!(frechet_distance(&a, &a) < 1e-6);
+        assert!(frechet_distance(&a, &a) < 1e-9);
         let moved: Vec<f32> = a.iter().map(|v| v + 0.3).collect();
         assert!((frechet_distance(&a, &moved) - 56.0 * 0.09).abs() < 1e-3);
         // Copies sit at distance 0 from the training set.

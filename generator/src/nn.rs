@@ -2,63 +2,32 @@
 //!
 //! Written here rather than taken from a framework (lead's decision): the GAN of the paper
 //! is two small dense networks, and burn or candle cost 3-6.5 minutes of build on this
-//! machine for ~1-2.3 ms an iteration (`DEPENDENCIES.md`). Plain loops plus
-//! `matrixmultiply`'s sgemm (tiny, no BLAS) build in seconds, are deterministic for a seed,
+//! machine for ~1-2.3 ms an iteration (`DEPENDENCIES.md`). Plain loops plus faer's matrix
+//! product (pure Rust, no BLAS, safe views over the buffers) are deterministic for a seed
 //! and run an iteration faster (measured by `gesticulate train`, printed at the end).
 //!
 //! Matrices are row-major; a batch is `[batch, features]`; a layer computes
 //! `y = x W + b` with `W` stored `[inputs, outputs]`, which is also ONNX `Gemm`'s layout.
 
+use faer::linalg::matmul::matmul;
+use faer::{Accum, MatMut, MatRef, Par};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-/// `c = alpha * op(a) * op(b) + beta * c` for row-major matrices, where `op` transposes
-/// when asked; `op(a)` is `m x k`, `op(b)` is `k x n`, `c` is `m x n`.
-#[allow(clippy::too_many_arguments)]
-pub fn gemm(
-    m: usize,
-    k: usize,
-    n: usize,
-    alpha: f32,
-    a: &[f32],
-    transpose_a: bool,
-    b: &[f32],
-    transpose_b: bool,
-    beta: f32,
-    c: &mut [f32],
-) {
-    assert!(a.len() >= m * k && b.len() >= k * n && c.len() >= m * n);
-    // Row-major a (m x k): row stride k, col stride 1; its transpose stored k x m.
-    let (rsa, csa) = if transpose_a {
-        (1, m as isize)
-    } else {
-        (k as isize, 1)
-    };
-    let (rsb, csb) = if transpose_b {
-        (1, k as isize)
-    } else {
-        (n as isize, 1)
-    };
-    // SAFETY: the asserts above keep every index the strides reach inside the slices, and
-    // `c` is a distinct, exclusively borrowed buffer with non-aliasing strides.
-    unsafe {
-        matrixmultiply::sgemm(
-            m,
-            k,
-            n,
-            alpha,
-            a.as_ptr(),
-            rsa,
-            csa,
-            b.as_ptr(),
-            rsb,
-            csb,
-            beta,
-            c.as_mut_ptr(),
-            n as isize,
-            1,
-        );
-    }
+/// The row-major `rows x cols` matrix stored in `data` (exactly that many values).
+pub fn rows(data: &[f32], rows: usize, cols: usize) -> MatRef<'_, f32> {
+    MatRef::from_row_major_slice(data, rows, cols)
+}
+
+/// The row-major `rows x cols` matrix stored in `data`, writable.
+pub fn rows_mut(data: &mut [f32], rows: usize, cols: usize) -> MatMut<'_, f32> {
+    MatMut::from_row_major_slice_mut(data, rows, cols)
+}
+
+/// `c = a b` (`Accum::Replace`) or `c += a b` (`Accum::Add`). Sequential: the layers are
+/// at most 16 x 256 x 256, where threads would cost more than they save.
+pub fn gemm(c: MatMut<'_, f32>, accum: Accum, a: MatRef<'_, f32>, b: MatRef<'_, f32>) {
+    matmul(c, accum, a, b, 1.0, Par::Seq);
 }
 
 /// Activation after a layer.
@@ -250,16 +219,10 @@ impl Mlp {
                 row.copy_from_slice(&layer.bias);
             }
             gemm(
-                batch,
-                layer.inputs,
-                layer.outputs,
-                1.0,
-                x,
-                false,
-                &layer.weight,
-                false,
-                1.0,
-                z,
+                rows_mut(z, batch, layer.outputs),
+                Accum::Add,
+                rows(x, batch, layer.inputs),
+                rows(&layer.weight, layer.inputs, layer.outputs),
             );
             layer.activation.apply(z, &mut after[0]);
         }
@@ -293,16 +256,10 @@ impl Mlp {
             if let Some(g) = grads.as_deref_mut() {
                 // dW += x^T dz ; db += column sums of dz.
                 gemm(
-                    layer.inputs,
-                    batch,
-                    layer.outputs,
-                    1.0,
-                    x,
-                    true,
-                    dz,
-                    false,
-                    1.0,
-                    &mut g.weight[i],
+                    rows_mut(&mut g.weight[i], layer.inputs, layer.outputs),
+                    Accum::Add,
+                    rows(x, batch, layer.inputs).transpose(),
+                    rows(dz, batch, layer.outputs),
                 );
                 for row in dz.chunks_exact(layer.outputs) {
                     for (b, d) in g.bias[i].iter_mut().zip(row) {
@@ -317,16 +274,10 @@ impl Mlp {
                 &mut lower[i - 1]
             };
             gemm(
-                batch,
-                layer.outputs,
-                layer.inputs,
-                1.0,
-                dz,
-                false,
-                &layer.weight,
-                true,
-                0.0,
-                dx,
+                rows_mut(dx, batch, layer.inputs),
+                Accum::Replace,
+                rows(dz, batch, layer.outputs),
+                rows(&layer.weight, layer.inputs, layer.outputs).transpose(),
             );
         }
         &tape.input_grad
@@ -442,15 +393,35 @@ mod tests {
                 want[i * n + j] = (0..k).map(|p| a[i * k + p] * b[p * n + j]).sum();
             }
         }
-        let mut c = vec![0.0; m * n];
-        gemm(m, k, n, 1.0, &a, false, &b, false, 0.0, &mut c);
-        assert!(c.iter().zip(&want).all(|(x, y)| (x - y).abs() < 1e-5));
+        let close = |c: &[f32], want: &[f32]| c.iter().zip(want).all(|(x, y)| (x - y).abs() < 1e-5);
+        let mut c = vec![f32::NAN; m * n];
+        gemm(
+            rows_mut(&mut c, m, n),
+            Accum::Replace,
+            rows(&a, m, k),
+            rows(&b, k, n),
+        );
+        assert!(close(&c, &want), "{c:?} vs {want:?}");
         // Same product from stored transposes.
         let at: Vec<f32> = (0..k * m).map(|i| a[(i % m) * k + i / m]).collect();
         let bt: Vec<f32> = (0..n * k).map(|i| b[(i % k) * n + i / k]).collect();
         let mut c2 = vec![0.0; m * n];
-        gemm(m, k, n, 1.0, &at, true, &bt, true, 0.0, &mut c2);
-        assert!(c2.iter().zip(&want).all(|(x, y)| (x - y).abs() < 1e-5));
+        gemm(
+            rows_mut(&mut c2, m, n),
+            Accum::Replace,
+            rows(&at, k, m).transpose(),
+            rows(&bt, n, k).transpose(),
+        );
+        assert!(close(&c2, &want), "{c2:?} vs {want:?}");
+        // Accumulating adds the product to what is there.
+        gemm(
+            rows_mut(&mut c2, m, n),
+            Accum::Add,
+            rows(&a, m, k),
+            rows(&b, k, n),
+        );
+        let twice: Vec<f32> = want.iter().map(|w| 2.0 * w).collect();
+        assert!(close(&c2, &twice), "{c2:?} vs {twice:?}");
     }
 
     #[test]
