@@ -38,40 +38,24 @@ pub const CALL_TIMEOUT: Duration = Duration::from_secs(10);
 /// Silence on the socket after which TCP probes the robot, then the probes' interval and
 /// count: a robot gone from the network (Wi-Fi lost, powered off) is noticed within about
 /// 5 s instead of the kernel's two hours, even while only one-way `setAngles` are sent.
-const KEEPALIVE_IDLE_S: i32 = 2;
-const KEEPALIVE_INTERVAL_S: i32 = 1;
-const KEEPALIVE_PROBES: i32 = 3;
+const KEEPALIVE_IDLE: Duration = Duration::from_secs(2);
+const KEEPALIVE_INTERVAL: Duration = Duration::from_secs(1);
+const KEEPALIVE_PROBES: u32 = 3;
 /// Data the robot has not acknowledged for this long breaks the connection (Linux's
 /// TCP_USER_TIMEOUT): what keepalive cannot see while we keep sending.
-const UNACKNOWLEDGED_MS: i32 = 5000;
+const UNACKNOWLEDGED: Duration = Duration::from_millis(5000);
 
 /// Sets keepalive and the user timeout on the robot's socket, so a lost robot shows up as
 /// a lost connection (and the sink holds, goes to rest and reconnects) within seconds.
 fn detect_lost_peer(socket: &TcpStream) -> std::io::Result<()> {
-    use std::os::fd::AsRawFd;
-    let fd = socket.as_raw_fd();
-    let set = |level: i32, name: i32, value: i32| -> std::io::Result<()> {
-        // SAFETY: setsockopt(2) on an open socket with a pointer to an int and its size.
-        let rc = unsafe {
-            libc::setsockopt(
-                fd,
-                level,
-                name,
-                (&value as *const i32).cast(),
-                std::mem::size_of::<i32>() as libc::socklen_t,
-            )
-        };
-        if rc == 0 {
-            Ok(())
-        } else {
-            Err(std::io::Error::last_os_error())
-        }
-    };
-    set(libc::SOL_SOCKET, libc::SO_KEEPALIVE, 1)?;
-    set(libc::IPPROTO_TCP, libc::TCP_KEEPIDLE, KEEPALIVE_IDLE_S)?;
-    set(libc::IPPROTO_TCP, libc::TCP_KEEPINTVL, KEEPALIVE_INTERVAL_S)?;
-    set(libc::IPPROTO_TCP, libc::TCP_KEEPCNT, KEEPALIVE_PROBES)?;
-    set(libc::IPPROTO_TCP, libc::TCP_USER_TIMEOUT, UNACKNOWLEDGED_MS)
+    let socket = socket2::SockRef::from(socket);
+    socket.set_tcp_keepalive(
+        &socket2::TcpKeepalive::new()
+            .with_time(KEEPALIVE_IDLE)
+            .with_interval(KEEPALIVE_INTERVAL)
+            .with_retries(KEEPALIVE_PROBES),
+    )?;
+    socket.set_tcp_user_timeout(Some(UNACKNOWLEDGED))
 }
 
 /// What went wrong in the qi layer.
@@ -939,37 +923,15 @@ mod tests {
 
     #[test]
     fn the_robots_socket_probes_a_silent_peer() {
-        use std::os::fd::AsRawFd;
         let listener = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
         let socket = TcpStream::connect(listener.local_addr().unwrap()).unwrap();
         detect_lost_peer(&socket).unwrap();
-        let get = |level: i32, name: i32| {
-            let mut value: i32 = -1;
-            let mut len = std::mem::size_of::<i32>() as libc::socklen_t;
-            // SAFETY: getsockopt(2) into an int of the size given.
-            let rc = unsafe {
-                libc::getsockopt(
-                    socket.as_raw_fd(),
-                    level,
-                    name,
-                    (&mut value as *mut i32).cast(),
-                    &mut len,
-                )
-            };
-            assert_eq!(rc, 0);
-            value
-        };
-        assert_eq!(get(libc::SOL_SOCKET, libc::SO_KEEPALIVE), 1);
-        assert_eq!(get(libc::IPPROTO_TCP, libc::TCP_KEEPIDLE), KEEPALIVE_IDLE_S);
-        assert_eq!(
-            get(libc::IPPROTO_TCP, libc::TCP_KEEPINTVL),
-            KEEPALIVE_INTERVAL_S
-        );
-        assert_eq!(get(libc::IPPROTO_TCP, libc::TCP_KEEPCNT), KEEPALIVE_PROBES);
-        assert_eq!(
-            get(libc::IPPROTO_TCP, libc::TCP_USER_TIMEOUT),
-            UNACKNOWLEDGED_MS
-        );
+        let socket = socket2::SockRef::from(&socket);
+        assert!(socket.keepalive().unwrap());
+        assert_eq!(socket.tcp_keepalive_time().unwrap(), KEEPALIVE_IDLE);
+        assert_eq!(socket.tcp_keepalive_interval().unwrap(), KEEPALIVE_INTERVAL);
+        assert_eq!(socket.tcp_keepalive_retries().unwrap(), KEEPALIVE_PROBES);
+        assert_eq!(socket.tcp_user_timeout().unwrap(), Some(UNACKNOWLEDGED));
     }
 
     #[test]
