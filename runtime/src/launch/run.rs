@@ -3,34 +3,27 @@
 
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, LazyLock};
 use std::time::{Duration, Instant};
+
+use anyhow::Context;
 
 use super::file::{parse_set, LaunchError, LaunchFile};
 use super::graph::Graph;
 use super::role::Registry;
 use super::supervisor::{Supervisor, SupervisorEvent};
 
-static STOP: AtomicBool = AtomicBool::new(false);
+/// Set by SIGINT/SIGTERM; static so the reader is a plain `fn`.
+static STOP: LazyLock<Arc<AtomicBool>> = LazyLock::new(|| Arc::new(AtomicBool::new(false)));
 
-extern "C" fn on_stop_signal(_: libc::c_int) {
-    STOP.store(true, Ordering::SeqCst);
-}
-
-/// Installs SIGINT/SIGTERM handlers that set a flag; returns the flag's reader.
-pub fn install_stop_handler() -> fn() -> bool {
-    // SAFETY: the handler only stores to an atomic, which is async-signal-safe.
-    unsafe {
-        libc::signal(
-            libc::SIGINT,
-            on_stop_signal as *const () as libc::sighandler_t,
-        );
-        libc::signal(
-            libc::SIGTERM,
-            on_stop_signal as *const () as libc::sighandler_t,
-        );
+/// Installs SIGINT/SIGTERM handlers that set a flag; returns the flag's reader. Through
+/// signal-hook, whose handler only stores to the atomic (async-signal-safe) and which
+/// chains with any handler installed before.
+pub fn install_stop_handler() -> std::io::Result<fn() -> bool> {
+    for signal in [signal_hook::consts::SIGINT, signal_hook::consts::SIGTERM] {
+        signal_hook::flag::register(signal, Arc::clone(&STOP))?;
     }
-    || STOP.load(Ordering::SeqCst)
+    Ok(|| STOP.load(Ordering::SeqCst))
 }
 
 /// A supervisor running on a thread of its own, for callers (the demo, the bench) that
@@ -118,7 +111,7 @@ pub fn load_graph(args: &RunArgs, registry: &Registry) -> Result<Graph, LaunchEr
 /// any process.
 pub fn run(args: RunArgs, registry: &Registry) -> anyhow::Result<()> {
     // Installed first: a SIGTERM while hundreds of nodes are starting still stops them.
-    let stopping = install_stop_handler();
+    let stopping = install_stop_handler().context("cannot install the SIGINT/SIGTERM handler")?;
     let graph = load_graph(&args, registry)?;
     if args.check {
         let check = graph.check();
