@@ -79,6 +79,11 @@ fn u32_at(b: &[u8], i: usize) -> u32 {
 ///
 /// A streaming writer may leave the data size as 0 or 0xFFFFFFFF (unknown); the audio then
 /// runs to the end of the file, and so does a size larger than what is present.
+///
+/// Not `hound` (3.5.1, tried): it skips an odd-sized chunk without its pad byte (so a
+/// `LIST` chunk of odd size before `fmt ` fails with "Failed to read enough bytes"), refuses
+/// the unknown size 0xFFFFFFFF ("data chunk length is not a multiple of sample size") and
+/// gives 0 s for a size of 0; only the header is needed here, never the samples.
 pub fn parse_wav(bytes: &[u8]) -> Result<WavInfo, WavError> {
     if bytes.len() < 12 {
         return Err(WavError::TooShort(bytes.len()));
