@@ -17,6 +17,7 @@
 
 mod generator;
 mod mutate;
+mod peers;
 mod recordings;
 mod selftest;
 
@@ -125,6 +126,7 @@ pub struct Target {
 fn all_targets() -> Vec<Target> {
     let mut t = recordings::targets();
     t.extend(generator::targets());
+    t.extend(peers::targets());
     t
 }
 
