@@ -960,6 +960,7 @@ fn run(
         .with_context(|| format!("cannot read the robot's record {}", robot.record.display()))?;
     let calls = read_calls(&record);
     let figures = robot_figures(&calls, secs(start_ns), secs(end_ns));
+    let settings = robot_settings_left(&calls);
     let recordings = recordings(&out, (start_ns, end_ns));
 
     let restarts = events
@@ -1023,6 +1024,12 @@ fn run(
     if figures.commands == 0 {
         failed.push("the robot received no command".into());
     }
+    if (settings.0.as_str(), settings.1) != ROBOT_OWN_SETTINGS {
+        failed.push(format!(
+            "the robot was left with Autonomous Life {} and speaking movement {} (its own: {} and {})",
+            settings.0, settings.1, ROBOT_OWN_SETTINGS.0, ROBOT_OWN_SETTINGS.1
+        ));
+    }
     if interrupted {
         failed.push("interrupted".into());
     }
@@ -1051,8 +1058,33 @@ fn run(
         "files_left": left.iter().map(|p| p.display().to_string()).collect::<Vec<_>>(),
         "recordings": recordings,
         "recorder_kills": recorder_kills,
+        "robot_settings_left": {"autonomous_life": settings.0, "speaking_movement": settings.1},
         "failed": failed,
     }))
+}
+
+/// What the stand-in robot starts with (`fake_naoqi.py`): the settings a sink must give
+/// back however often it was killed.
+const ROBOT_OWN_SETTINGS: (&str, bool) = ("solitary", true);
+
+/// The robot's Autonomous Life state and speaking-movement switch once everything has
+/// stopped: its own unless a call set them, then the last value set.
+fn robot_settings_left(calls: &[Json]) -> (String, bool) {
+    let mut life = ROBOT_OWN_SETTINGS.0.to_string();
+    let mut speaking = ROBOT_OWN_SETTINGS.1;
+    for call in calls {
+        let arg = &call["args"][0];
+        match (call["service"].as_str(), call["method"].as_str()) {
+            (Some("ALAutonomousLife"), Some("setState")) => {
+                life = arg.as_str().unwrap_or("?").to_string()
+            }
+            (Some("ALSpeakingMovement"), Some("setEnabled")) => {
+                speaking = arg.as_bool().unwrap_or(speaking)
+            }
+            _ => {}
+        }
+    }
+    (life, speaking)
 }
 
 /// The figures as a Markdown table.
@@ -1139,6 +1171,19 @@ fn table(r: &Json) -> String {
         "files left in /dev/shm and /tmp/iceoryx2",
         r["files_left"].as_array().map_or(0, Vec::len).to_string(),
     );
+    let left = &r["robot_settings_left"];
+    row(
+        "the robot's Autonomous Life and speaking movement at the end (its own: solitary, on)",
+        format!(
+            "{}, {}",
+            left["autonomous_life"].as_str().unwrap_or("?"),
+            if left["speaking_movement"].as_bool().unwrap_or(false) {
+                "on"
+            } else {
+                "off"
+            }
+        ),
+    );
     let rec = &r["recordings"];
     row(
         "recordings (recorder killed N times): files, share of the run covered",
@@ -1163,6 +1208,28 @@ fn table(r: &Json) -> String {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_robots_settings_left_are_the_last_ones_set() {
+        let call = |service: &str, method: &str, arg: Json| json!({"service": service, "method": method, "args": [arg]});
+        assert_eq!(robot_settings_left(&[]), ("solitary".to_string(), true));
+        let calls = [
+            call("ALAutonomousLife", "setState", json!("disabled")),
+            call("ALSpeakingMovement", "setEnabled", json!(false)),
+            call("ALMotion", "setAngles", json!(["HeadYaw"])),
+        ];
+        assert_eq!(robot_settings_left(&calls), ("disabled".to_string(), false));
+        let restored = [
+            calls[0].clone(),
+            calls[1].clone(),
+            call("ALAutonomousLife", "setState", json!("solitary")),
+            call("ALSpeakingMovement", "setEnabled", json!(true)),
+        ];
+        assert_eq!(
+            robot_settings_left(&restored),
+            ("solitary".to_string(), true)
+        );
+    }
+
     use super::*;
     use gesticulate_runtime::pepper::JOINT_NAMES;
 

@@ -15,11 +15,8 @@ use std::process::{Command, Stdio};
 pub enum DurationError {
     #[error("{path}: not a WAV file: {reason}")]
     Wav { path: String, reason: WavError },
-    #[error("cannot read {path}: {source}")]
-    Read {
-        path: String,
-        source: std::io::Error,
-    },
+    #[error("cannot read {path}: {cause}")]
+    Read { path: String, cause: std::io::Error },
     #[error("cannot run espeak-ng: {0}")]
     EspeakSpawn(std::io::Error),
     #[error("espeak-ng failed ({status}): {stderr}")]
@@ -152,7 +149,7 @@ pub fn parse_wav(bytes: &[u8]) -> Result<WavInfo, WavError> {
 pub fn wav_file_duration(path: &Path) -> Result<f32, DurationError> {
     let bytes = std::fs::read(path).map_err(|source| DurationError::Read {
         path: path.display().to_string(),
-        source,
+        cause: source,
     })?;
     parse_wav(&bytes)
         .map(|w| w.duration_s() as f32)

@@ -116,10 +116,10 @@ impl SinkState {
 /// What went wrong with a state file.
 #[derive(Debug, thiserror::Error)]
 pub enum StateError {
-    #[error("sink state {path}: {source}")]
+    #[error("sink state {path}: {cause}")]
     Io {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("sink state {path}: not a sink state ({reason}); it is ignored")]
     Corrupt { path: PathBuf, reason: String },
@@ -187,7 +187,7 @@ impl StateFile {
     pub fn load(&self) -> Result<SinkState, StateError> {
         let io = |source| StateError::Io {
             path: self.path.clone(),
-            source,
+            cause: source,
         };
         let file = match std::fs::File::open(&self.path) {
             Ok(f) => f,
@@ -211,7 +211,7 @@ impl StateFile {
     pub fn store(&self, state: &SinkState) -> Result<(), StateError> {
         let io = |source| StateError::Io {
             path: self.path.clone(),
-            source,
+            cause: source,
         };
         if state.is_empty() {
             return match std::fs::remove_file(&self.path) {

@@ -34,8 +34,8 @@ const HUMAN_SCALE: f32 = 160.0;
 pub enum VideoError {
     #[error("cannot open a video writer for {path} (tried mp4v and MJPG)")]
     Open { path: String },
-    #[error("{path}: {source}")]
-    OpenCv { path: String, source: opencv::Error },
+    #[error("{path}: {cause}")]
+    OpenCv { path: String, cause: opencv::Error },
 }
 
 fn px(u: f32, v: f32) -> cvcore::Point {
@@ -295,7 +295,7 @@ impl VideoFile {
             let path = dir.join(name);
             let err = |source| VideoError::OpenCv {
                 path: path.display().to_string(),
-                source,
+                cause: source,
             };
             let fourcc =
                 videoio::VideoWriter::fourcc(code[0], code[1], code[2], code[3]).map_err(err)?;
@@ -318,7 +318,7 @@ impl VideoFile {
             .write(frame)
             .map_err(|source| VideoError::OpenCv {
                 path: self.path.display().to_string(),
-                source,
+                cause: source,
             })
     }
 
@@ -326,7 +326,7 @@ impl VideoFile {
     pub fn finish(&mut self) -> Result<(), VideoError> {
         self.writer.release().map_err(|source| VideoError::OpenCv {
             path: self.path.display().to_string(),
-            source,
+            cause: source,
         })
     }
 }
@@ -342,7 +342,7 @@ impl Drop for VideoFile {
 pub fn read_back(path: &Path) -> Result<(usize, (i32, i32)), VideoError> {
     let err = |source| VideoError::OpenCv {
         path: path.display().to_string(),
-        source,
+        cause: source,
     };
     let mut cap =
         videoio::VideoCapture::from_file(path.to_string_lossy().as_ref(), videoio::CAP_ANY)

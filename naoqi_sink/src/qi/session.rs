@@ -81,12 +81,8 @@ pub enum QiError {
         method: String,
         signature: String,
     },
-    #[error("{what}: {source}")]
-    Codec {
-        what: String,
-        #[source]
-        source: CodecError,
-    },
+    #[error("{what}: {cause}")]
+    Codec { what: String, cause: CodecError },
     #[error(transparent)]
     Frame(#[from] FrameError),
 }
@@ -619,7 +615,7 @@ impl PendingCall {
             }),
             Err(source) => Err(QiError::Codec {
                 what: format!("reply to {}", self.call),
-                source,
+                cause: source,
             }),
         }
     }
@@ -698,7 +694,7 @@ impl ServiceProxy {
         }
         let methods = parse_metaobject(&message.payload).map_err(|source| QiError::Codec {
             what: format!("reply to {call}"),
-            source,
+            cause: source,
         })?;
         Ok(ServiceProxy {
             connection,
@@ -743,7 +739,7 @@ impl ServiceProxy {
         let payload = value::encode_to_vec(&m.parameters, &Value::Tuple(args.to_vec(), None))
             .map_err(|source| QiError::Codec {
                 what: format!("arguments of {call}"),
-                source,
+                cause: source,
             })?;
         self.connection.call_raw(
             self.service,
@@ -849,7 +845,7 @@ impl Session {
             )
             .map_err(|source| QiError::Codec {
                 what: "service lookup".into(),
-                source,
+                cause: source,
             })?,
             format!("ServiceDirectory.service({name:?})"),
             m.returns.clone(),
@@ -857,7 +853,7 @@ impl Session {
         let info = match pending.wait(CALL_TIMEOUT) {
             Ok(v) => ServiceInfo::from_value(&v).ok_or_else(|| QiError::Codec {
                 what: format!("ServiceInfo of {name}"),
-                source: CodecError::Mismatch {
+                cause: CodecError::Mismatch {
                     value: format!(
                         "a value of signature {}",
                         super::signature::quoted(&v.signature().to_string())

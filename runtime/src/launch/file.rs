@@ -25,10 +25,10 @@ use serde::Deserialize;
 /// What was wrong with a launch file, a `--set`, or the graph it describes.
 #[derive(Debug, thiserror::Error)]
 pub enum LaunchError {
-    #[error("cannot read launch file {path}: {source}")]
+    #[error("cannot read launch file {path}: {cause}")]
     Read {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("{path}: {message}")]
     Parse { path: PathBuf, message: String },
@@ -65,16 +65,13 @@ pub enum LaunchError {
     BadSet(String),
     #[error("{path}: the graph does not hold together: {problems}")]
     Check { path: PathBuf, problems: String },
-    #[error("cannot start node `{node}`: {source}")]
-    Spawn {
-        node: String,
-        source: std::io::Error,
-    },
-    #[error("cannot write the config of node `{node}` to {path}: {source}")]
+    #[error("cannot start node `{node}`: {cause}")]
+    Spawn { node: String, cause: std::io::Error },
+    #[error("cannot write the config of node `{node}` to {path}: {cause}")]
     WriteConfig {
         node: String,
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
 }
 
@@ -148,9 +145,9 @@ pub struct LaunchFile {
 impl LaunchFile {
     /// Reads and checks a launch file, replacing `${NAME}` with `sets` (over `[vars]`).
     pub fn load(path: &Path, sets: &[(String, String)]) -> Result<Self, LaunchError> {
-        let text = std::fs::read_to_string(path).map_err(|source| LaunchError::Read {
+        let text = std::fs::read_to_string(path).map_err(|cause| LaunchError::Read {
             path: path.to_path_buf(),
-            source,
+            cause,
         })?;
         Self::parse(&text, path, sets)
     }

@@ -62,10 +62,10 @@ impl Graph {
                 })?;
                 let file = config_dir.join(format!("{}.toml", spec.name));
                 graph.config_dir = Some(config_dir.clone());
-                write_config(&file, section, table).map_err(|source| LaunchError::WriteConfig {
+                write_config(&file, section, table).map_err(|cause| LaunchError::WriteConfig {
                     node: spec.name.clone(),
                     path: file.clone(),
-                    source,
+                    cause,
                 })?;
                 argv.push("--config".into());
                 argv.push(file.display().to_string());

@@ -398,9 +398,9 @@ fn spawn_node(exe: &Path, node: &GraphNode, restarts: u32) -> Result<Child, Laun
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
         .stderr(Stdio::piped());
-    let mut child = cmd.spawn().map_err(|source| LaunchError::Spawn {
+    let mut child = cmd.spawn().map_err(|cause| LaunchError::Spawn {
         node: spec.name.clone(),
-        source,
+        cause,
     })?;
     if let Some(out) = child.stdout.take() {
         forward_lines(spec.name.clone(), out, false);
