@@ -2,6 +2,8 @@
 //! mode, between two real processes, and a few seconds of the launched graph. Checks only that the report is well-formed; no
 //! timing is asserted (the figures depend on the machine).
 
+mod support;
+
 use std::process::Command;
 
 const BIN: &str = env!("CARGO_BIN_EXE_gesticulate");
@@ -28,6 +30,7 @@ fn a_tiny_run_writes_a_well_formed_report_and_plot() {
     let json_path = dir.path().join("bench.json");
     let svg_path = dir.path().join("bench.svg");
     let out = Command::new(BIN)
+        .env("GESTICULATE_STATE_DIR", support::state_dir())
         .args(["bench", "--tiny", "--json"])
         .arg(&json_path)
         .arg("--plot")
@@ -136,6 +139,7 @@ fn a_tiny_run_writes_a_well_formed_report_and_plot() {
 #[test]
 fn a_bad_pin_is_an_error_not_a_crash() {
     let out = Command::new(BIN)
+        .env("GESTICULATE_STATE_DIR", support::state_dir())
         .args(["bench", "--tiny", "--no-graph", "--pin", "0,999"])
         .output()
         .unwrap();

@@ -4,6 +4,7 @@
 
 #[path = "../naoqi_sink/tests/peer/mod.rs"]
 mod peer;
+mod support;
 
 use std::process::{Command, Stdio};
 
@@ -15,6 +16,7 @@ const EXE: &str = env!("CARGO_BIN_EXE_gesticulate");
 /// `gesticulate demo --short ARGS --output OUT` on a graph of its own; its output and log.
 fn demo(args: &[&str], out: &std::path::Path, graph: &str) -> (std::process::Output, String) {
     let run = Command::new(EXE)
+        .env("GESTICULATE_STATE_DIR", support::state_dir())
         .args(["demo", "--short"])
         .args(args)
         .arg("--output")

@@ -70,6 +70,7 @@ fn short_demo_writes_every_output() {
     let out = dir.path().join("demo-out");
     let (prefix, _graph) = support::graph("gtdemo");
     let status = Command::new(EXE)
+        .env("GESTICULATE_STATE_DIR", support::state_dir())
         .args(["demo", "--short", "--output"])
         .arg(&out)
         .env("GESTICULATE_PREFIX", &prefix)
@@ -96,6 +97,7 @@ fn demo_completes_when_a_node_is_killed_mid_run() {
     let out = dir.path().join("demo-out");
     let (prefix, _graph) = support::graph("gtkill");
     let mut child = Command::new(EXE)
+        .env("GESTICULATE_STATE_DIR", support::state_dir())
         .args(["demo", "--short", "--imitate", "5", "--output"])
         .arg(&out)
         .env("GESTICULATE_PREFIX", &prefix)

@@ -70,6 +70,7 @@ fn a_ten_second_utterance_on_the_sim() {
 
     let mut sink = StopOnDrop::new(
         Command::new(BIN)
+            .env("GESTICULATE_STATE_DIR", support::state_dir())
             .args([
                 "sink",
                 "--robot",
@@ -85,6 +86,7 @@ fn a_ten_second_utterance_on_the_sim() {
 
     let mut say = StopOnDrop::new(
         Command::new(BIN)
+            .env("GESTICULATE_STATE_DIR", support::state_dir())
             .args([
                 "say",
                 "This sentence lasts ten seconds.",
@@ -223,6 +225,7 @@ fn a_ten_second_utterance_on_the_sim() {
 fn say_without_a_sink_fails_and_an_empty_text_is_refused() {
     let (prefix, _graph) = support::graph("sinkue");
     let out = Command::new(BIN)
+        .env("GESTICULATE_STATE_DIR", support::state_dir())
         .args(["say", "hello", "--timeout", "0.5"])
         .env(PREFIX_ENV, &prefix)
         .output()
@@ -234,6 +237,7 @@ fn say_without_a_sink_fails_and_an_empty_text_is_refused() {
     let dir = tempfile::tempdir().unwrap();
     let mut sink = StopOnDrop::new(
         Command::new(BIN)
+            .env("GESTICULATE_STATE_DIR", support::state_dir())
             .args([
                 "sink",
                 "--robot",
@@ -245,6 +249,7 @@ fn say_without_a_sink_fails_and_an_empty_text_is_refused() {
             .unwrap(),
     );
     let out = Command::new(BIN)
+        .env("GESTICULATE_STATE_DIR", support::state_dir())
         .args(["say", "   ", "--timeout", "20"])
         .env(PREFIX_ENV, &prefix)
         .output()

@@ -15,6 +15,7 @@ pub const PATIENCE: Duration = Duration::from_secs(60);
 /// The binary with `args`, on the graph of `prefix`.
 pub fn gesticulate(prefix: &str, args: &[&str]) -> Command {
     let mut c = Command::new(BIN);
+    c.env("GESTICULATE_STATE_DIR", state_dir());
     c.args(args)
         .env("GESTICULATE_PREFIX", prefix)
         .env("RUST_LOG", "warn")
@@ -183,4 +184,11 @@ pub fn graph(tag: &str) -> (String, gesticulate_runtime::bus::LeftoversGuard) {
         prefix.clone(),
         gesticulate_runtime::bus::LeftoversGuard(prefix),
     )
+}
+
+/// Where the sinks a test starts keep their state (the utterance in progress, the robot's
+/// own settings): a folder of this test process's in the temp dir, never the user's
+/// runtime dir. Pass it as `GESTICULATE_STATE_DIR` to every process that may run a sink.
+pub fn state_dir() -> std::path::PathBuf {
+    std::env::temp_dir().join(format!("gesticulate-test-state-{}", std::process::id()))
 }
