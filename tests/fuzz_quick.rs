@@ -46,7 +46,9 @@ fn a_thousand_inputs_per_target_fail_nowhere() {
             "onnx",
             "dataset",
             "train",
-            "generate"
+            "generate",
+            "robot",
+            "udp"
         ]
     );
     for t in targets {
