@@ -202,7 +202,7 @@ mod tests {
     use super::*;
 
     #[test]
-    fn every_role_has_a_unique_name_and_parses_no_arguments_or_says_why() {
+    fn every_role_is_listed_once_with_a_well_formed_command() {
         let r = registry();
         let names: Vec<&str> = r.roles().map(|r| r.name()).collect();
         assert_eq!(

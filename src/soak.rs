@@ -568,29 +568,6 @@ fn units_thread(probes: mpsc::Receiver<()>, answered: mpsc::Sender<u64>) {
     });
 }
 
-/// Files of the graph of `prefix` in `/dev/shm` and iceoryx2's folder.
-fn leftovers(prefix: &str) -> anyhow::Result<Vec<PathBuf>> {
-    fn walk(dir: &Path, prefix: &str, found: &mut Vec<PathBuf>) {
-        for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
-            let path = entry.path();
-            if path.is_dir() {
-                walk(&path, prefix, found);
-            } else if entry.file_name().to_string_lossy().starts_with(prefix) {
-                found.push(path);
-            }
-        }
-    }
-    let config = gesticulate_runtime::bus::config_for(prefix)?;
-    let mut found = Vec::new();
-    walk(Path::new("/dev/shm"), prefix, &mut found);
-    walk(
-        Path::new(&config.global.root_path().to_string()),
-        prefix,
-        &mut found,
-    );
-    Ok(found)
-}
-
 /// The recordings in `dir`: each file's messages and the time it covers; or why a file
 /// could not be read.
 fn recordings(dir: &Path, run: (u64, u64)) -> Json {
@@ -954,7 +931,7 @@ fn run(
     // The soak's helper threads end with their channels; their nodes go with them.
     std::thread::sleep(Duration::from_millis(300));
     let _ = gesticulate_runtime::bus::remove_prefix_leftovers(prefix);
-    let left = leftovers(prefix)?;
+    let left = gesticulate_runtime::bus::graph_files(prefix)?;
     robot.stop();
     let record = std::fs::read_to_string(&robot.record)
         .with_context(|| format!("cannot read the robot's record {}", robot.record.display()))?;

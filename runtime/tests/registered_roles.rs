@@ -195,31 +195,9 @@ fn sigterm_while_starting_stops_the_graph(_: &Registry) -> anyhow::Result<()> {
     anyhow::ensure!(left == 0, "{left} nodes outlived the graph");
     anyhow::ensure!(status.code().is_some(), "`run` died of a signal: {status}");
     // Nodes killed while iceoryx2 was creating them left nothing behind either.
-    let files = files_of(&prefix);
+    let files = gesticulate_runtime::bus::graph_files(&prefix)?;
     anyhow::ensure!(files.is_empty(), "the graph left {files:?}");
     Ok(())
-}
-
-/// Files named with `prefix` in iceoryx2's folders and in shared memory.
-fn files_of(prefix: &str) -> Vec<String> {
-    let mut out = Vec::new();
-    let mut visit = vec![
-        std::path::PathBuf::from("/dev/shm"),
-        std::path::PathBuf::from("/tmp/iceoryx2"),
-    ];
-    while let Some(dir) = visit.pop() {
-        let Ok(entries) = std::fs::read_dir(&dir) else {
-            continue;
-        };
-        for e in entries.flatten() {
-            if e.file_type().is_ok_and(|t| t.is_dir()) {
-                visit.push(e.path());
-            } else if e.file_name().to_string_lossy().starts_with(prefix) {
-                out.push(e.path().display().to_string());
-            }
-        }
-    }
-    out
 }
 
 /// Processes whose command line carries `tag`.

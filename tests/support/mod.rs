@@ -151,28 +151,10 @@ pub fn assert_one_line_error(prefix: &str, args: &[&str], expected: &[&str]) {
     assert!(out.stdout.is_empty());
 }
 
-/// What the graph of `prefix` left in shared memory and in iceoryx2's folder: files whose
-/// names start with the prefix (empty once the graph's last process cleaned up).
+/// What the graph of `prefix` left in shared memory and in iceoryx2's folder (empty once
+/// the graph's last process cleaned up).
 pub fn leftovers(prefix: &str) -> Vec<std::path::PathBuf> {
-    fn walk(dir: &Path, prefix: &str, found: &mut Vec<std::path::PathBuf>) {
-        for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
-            let path = entry.path();
-            if path.is_dir() {
-                walk(&path, prefix, found);
-            } else if entry.file_name().to_string_lossy().starts_with(prefix) {
-                found.push(path);
-            }
-        }
-    }
-    let config = gesticulate_runtime::bus::config_for(prefix).unwrap();
-    let mut found = Vec::new();
-    walk(Path::new("/dev/shm"), prefix, &mut found);
-    walk(
-        Path::new(&config.global.root_path().to_string()),
-        prefix,
-        &mut found,
-    );
-    found
+    gesticulate_runtime::bus::graph_files(prefix).unwrap()
 }
 
 /// A graph of its own for a test: a prefix made of `tag` and this process's id, and the

@@ -299,6 +299,16 @@ impl SkeletonSource for UdpSource {
 mod tests {
     use super::*;
 
+    /// A source on a free loopback port taking `allow`'s senders.
+    fn on_loopback(allow: &AllowList) -> UdpSource {
+        UdpSource::bind(
+            "127.0.0.1:0".parse().unwrap(),
+            allow,
+            Duration::from_millis(200),
+        )
+        .unwrap()
+    }
+
     #[test]
     fn parses_the_documented_example() {
         let text = br#"{"t": 12.345, "joints": {"head": [2.0, 0.0, 1.62], "neck": [2.0, 0.0, 1.45],
@@ -397,12 +407,7 @@ mod tests {
     /// still receives the good datagram after them.
     #[test]
     fn hostile_datagrams_are_refused_and_the_source_keeps_running() {
-        let mut src = UdpSource::bind(
-            "127.0.0.1:0".parse().unwrap(),
-            &AllowList::default(),
-            Duration::from_millis(200),
-        )
-        .unwrap();
+        let mut src = on_loopback(&AllowList::default());
         let addr = src.local_addr().unwrap();
         let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
         let mut state = 0x2545_f491_4f6c_dd1du64;
@@ -450,12 +455,7 @@ mod tests {
 
     #[test]
     fn a_datagram_of_exactly_the_limit_is_read_whole() {
-        let mut src = UdpSource::bind(
-            "127.0.0.1:0".parse().unwrap(),
-            &AllowList::default(),
-            Duration::from_millis(200),
-        )
-        .unwrap();
+        let mut src = on_loopback(&AllowList::default());
         let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
         let mut d = br#"{"joints": {"torso": [2.5, 0.1, 1.1]}}"#.to_vec();
         d.resize(MAX_DATAGRAM, b' ');
@@ -465,12 +465,7 @@ mod tests {
 
     #[test]
     fn receives_over_a_real_socket() {
-        let mut src = UdpSource::bind(
-            "127.0.0.1:0".parse().unwrap(),
-            &AllowList::default(),
-            Duration::from_millis(200),
-        )
-        .unwrap();
+        let mut src = on_loopback(&AllowList::default());
         let addr = src.local_addr().unwrap();
         let tx = UdpSocket::bind("127.0.0.1:0").unwrap();
         tx.send_to(b"nonsense", addr).unwrap();
@@ -495,12 +490,7 @@ mod tests {
     fn a_sender_not_allowed_is_refused_and_counted() {
         // Two loopback senders: 127.0.0.2 is allowed, 127.0.0.1 is not.
         let allow = AllowList::parse(&["127.0.0.2"]).unwrap();
-        let mut src = UdpSource::bind(
-            "127.0.0.1:0".parse().unwrap(),
-            &allow,
-            Duration::from_millis(200),
-        )
-        .unwrap();
+        let mut src = on_loopback(&allow);
         let addr = src.local_addr().unwrap();
         let good = br#"{"joints": {"torso": [2.5, 0.1, 1.1]}}"#;
         let stranger = UdpSocket::bind("127.0.0.1:0").unwrap();

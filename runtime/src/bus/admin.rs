@@ -104,7 +104,7 @@ fn is_node_file(file: &str, prefix: &str) -> bool {
     let Some(rest) = file.strip_prefix(prefix) else {
         return false;
     };
-    if rest.ends_with("node.details") && rest.len() == "node.details".len() {
+    if rest == "node.details" {
         return true;
     }
     let Some((id, kind)) = rest.split_once('.') else {
@@ -163,6 +163,31 @@ fn is_global_mgmt_segment(file: &str, prefix: &str, suffix: &str) -> bool {
         && hash.bytes().all(|b| b.is_ascii_hexdigit())
         && version.split('_').count() == 3
         && version.split('_').all(is_number)
+}
+
+/// The files of the graph of `prefix` in shared memory and in iceoryx2's folder (its
+/// root path, `/tmp/iceoryx2`): none once the graph's last process has cleaned up. For
+/// the soak's report and the tests that check a graph left nothing behind.
+pub fn graph_files(prefix: &str) -> Result<Vec<std::path::PathBuf>, BusError> {
+    fn walk(dir: &std::path::Path, prefix: &str, found: &mut Vec<std::path::PathBuf>) {
+        for entry in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            let path = entry.path();
+            if path.is_dir() {
+                walk(&path, prefix, found);
+            } else if entry.file_name().to_string_lossy().starts_with(prefix) {
+                found.push(path);
+            }
+        }
+    }
+    let config = config_for(prefix)?;
+    let mut found = Vec::new();
+    walk(std::path::Path::new(SHM_DIR), prefix, &mut found);
+    walk(
+        std::path::Path::new(&config.global.root_path().to_string()),
+        prefix,
+        &mut found,
+    );
+    Ok(found)
 }
 
 /// [`remove_graph_leftovers`] for a graph's prefix.

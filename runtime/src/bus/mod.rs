@@ -47,7 +47,7 @@ pub mod topics;
 pub mod writer;
 
 pub use admin::{
-    cleanup_stale_resources, list_nodes, list_services, remove_graph_leftovers,
+    cleanup_stale_resources, graph_files, list_nodes, list_services, remove_graph_leftovers,
     remove_prefix_leftovers, LeftoversGuard, NodeEntry,
 };
 pub use bytes::{BytesPublisher, BytesSample, BytesSubscriber};
