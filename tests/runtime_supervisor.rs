@@ -57,23 +57,9 @@ max_restarts = 3
             }
         }
     });
-    let wait_for = |pattern: &str, timeout: Duration| -> String {
-        let deadline = Instant::now() + timeout;
-        loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            match lines.recv_timeout(left) {
-                Ok(l) if l.contains(pattern) => return l,
-                Ok(_) => {}
-                Err(_) => panic!("no log line with `{pattern}` within {timeout:?}"),
-            }
-        }
-    };
-    let started = wait_for("started camera (pid", Duration::from_secs(30));
-    let pid: i32 = started
-        .split("(pid ")
-        .nth(1)
-        .and_then(|s| s.trim_end_matches(')').parse().ok())
-        .expect("pid in the log line");
+    let wait_for =
+        |pattern: &str, timeout: Duration| support::wait_for_line(&lines, pattern, timeout);
+    let pid = support::pid_in(&wait_for("started camera (pid", Duration::from_secs(30)));
 
     let bus = Bus::on_graph(&prefix, "supervisor_test").unwrap();
     let skeletons = bus
@@ -298,31 +284,14 @@ fn a_restarted_recorder_continues_the_recording_in_segments() {
         .unwrap();
     let lines = support::lines_of(child.stderr.take().unwrap());
     let graph = StopOnDrop::new(child);
-    let pid_of = |line: &str| -> i32 {
-        line.split("(pid ")
-            .nth(1)
-            .and_then(|s| s.split(')').next())
-            .and_then(|s| s.parse().ok())
-            .expect("pid in the log line")
-    };
-    let wait_for = |pattern: &str| -> String {
-        let deadline = Instant::now() + Duration::from_secs(30);
-        loop {
-            let left = deadline.saturating_duration_since(Instant::now());
-            match lines.recv_timeout(left) {
-                Ok(l) if l.contains(pattern) => return l,
-                Ok(_) => {}
-                Err(_) => panic!("no log line with `{pattern}`"),
-            }
-        }
-    };
-    let mut pid = pid_of(&wait_for("started record (pid"));
+    let wait_for = |pattern: &str| support::wait_for_line(&lines, pattern, Duration::from_secs(30));
+    let mut pid = support::pid_in(&wait_for("started record (pid"));
     for _ in 0..2 {
         // Long enough for the recorder to have written a second's chunk.
         std::thread::sleep(Duration::from_millis(1500));
         // SAFETY: kill(2) takes plain integers and touches no memory of this process.
         assert_eq!(unsafe { libc::kill(pid, libc::SIGKILL) }, 0);
-        pid = pid_of(&wait_for("restarted record (pid"));
+        pid = support::pid_in(&wait_for("restarted record (pid"));
     }
     std::thread::sleep(Duration::from_millis(1500));
     drop(graph);

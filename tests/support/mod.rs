@@ -174,3 +174,26 @@ pub fn graph(tag: &str) -> (String, gesticulate_runtime::bus::LeftoversGuard) {
 pub fn state_dir() -> std::path::PathBuf {
     std::env::temp_dir().join(format!("gesticulate-test-state-{}", std::process::id()))
 }
+
+/// The first of `lines` that contains `pattern`, waiting up to `timeout` (panics naming
+/// the pattern if none comes).
+pub fn wait_for_line(lines: &mpsc::Receiver<String>, pattern: &str, timeout: Duration) -> String {
+    let deadline = Instant::now() + timeout;
+    loop {
+        let left = deadline.saturating_duration_since(Instant::now());
+        match lines.recv_timeout(left) {
+            Ok(l) if l.contains(pattern) => return l,
+            Ok(_) => {}
+            Err(_) => panic!("no log line with `{pattern}` within {timeout:?}"),
+        }
+    }
+}
+
+/// The pid of a supervisor log line such as "started camera (pid 1234)".
+pub fn pid_in(line: &str) -> i32 {
+    line.split("(pid ")
+        .nth(1)
+        .and_then(|s| s.split(')').next())
+        .and_then(|s| s.parse().ok())
+        .expect("pid in the log line")
+}
