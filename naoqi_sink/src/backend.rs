@@ -8,9 +8,9 @@
 //! | `tcp://HOST:PORT` | NAOqi 2.5 over qi ([`crate::naoqi`]) |
 //! | `tcps://[USER@]HOST:PORT` | NAOqi 2.9 over qi with TLS and login |
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
-use crate::naoqi::{NaoqiOptions, NaoqiRobot};
+use crate::naoqi::{NaoqiOptions, NaoqiRobot, RobotAccess};
 use crate::persist::StateFile;
 use crate::robot::{Robot, RobotError};
 use crate::sim::{HumanFeed, LogRobot, SimOutputs, SimRobot};
@@ -101,12 +101,12 @@ pub struct OpenedRobot {
 }
 
 /// Opens the backend of `url`. `dry_run` only matters to NAOqi (sim and log never move
-/// a robot); `password_file` is for `tcps`; `state` is where NAOqi's original settings
+/// a robot); `access` (the password, the robot's certificate) is for `tcps`; `state` is where NAOqi's original settings
 /// are kept across the sink's restarts ([`crate::persist`]).
 pub fn open_robot(
     url: &RobotUrl,
     dry_run: bool,
-    password_file: Option<&Path>,
+    access: &RobotAccess,
     state: Option<StateFile>,
 ) -> Result<OpenedRobot, RobotError> {
     match url {
@@ -129,7 +129,7 @@ pub fn open_robot(
             })
         }
         RobotUrl::Naoqi { url } => {
-            let options = NaoqiOptions::new(url, password_file, dry_run)?;
+            let options = NaoqiOptions::new(url, access, dry_run)?;
             let mut robot = NaoqiRobot::connect(options)?;
             if let Some(state) = state {
                 robot = robot.keeping_originals_in(state);
@@ -204,7 +204,7 @@ mod tests {
                 dir: dir.path().join("s"),
             },
             false,
-            None,
+            &RobotAccess::default(),
             None,
         )
         .unwrap();
@@ -215,7 +215,7 @@ mod tests {
                 file: dir.path().join("l/cmd.csv"),
             },
             false,
-            None,
+            &RobotAccess::default(),
             None,
         )
         .unwrap();
@@ -226,7 +226,7 @@ mod tests {
                 url: "tcp://127.0.0.1:1".into(),
             },
             false,
-            None,
+            &RobotAccess::default(),
             None,
         )
         .err()

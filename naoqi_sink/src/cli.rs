@@ -39,6 +39,14 @@ pub struct SinkArgs {
     /// File with the robot's password for `tcps` (else `GESTICULATE_ROBOT_PASSWORD`).
     #[arg(long)]
     pub password_file: Option<PathBuf>,
+    /// Robots whose TLS certificate is trusted, recorded at first use (default
+    /// `$XDG_CONFIG_HOME/gesticulate/known_robots`).
+    #[arg(long, value_name = "FILE")]
+    pub known_robots: Option<PathBuf>,
+    /// Accept only this certificate from the `tcps` robot, `sha256:HEX` (see `gesticulate
+    /// robot-fingerprint`); known_robots is then not used.
+    #[arg(long, value_name = "sha256:HEX")]
+    pub robot_fingerprint: Option<String>,
 }
 
 fn parse_estimator(s: &str) -> anyhow::Result<EstimatorKind> {
@@ -76,8 +84,60 @@ pub fn sink_config(args: &SinkArgs) -> anyhow::Result<SinkConfig> {
     if args.password_file.is_some() {
         c.password_file = args.password_file.clone();
     }
+    if args.known_robots.is_some() {
+        c.known_robots = args.known_robots.clone();
+    }
+    if args.robot_fingerprint.is_some() {
+        c.robot_fingerprint = args.robot_fingerprint.clone();
+    }
     c.validate()?;
     Ok(c)
+}
+
+/// Arguments of `gesticulate robot-fingerprint`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct RobotFingerprintArgs {
+    /// The robot, `tcps://HOST:9503` (NAOqi 2.9).
+    pub url: String,
+    /// The known_robots file to compare with (default
+    /// `$XDG_CONFIG_HOME/gesticulate/known_robots`).
+    #[arg(long, value_name = "FILE")]
+    pub known_robots: Option<PathBuf>,
+}
+
+/// What `gesticulate robot-fingerprint` prints: the fingerprint of the certificate the
+/// robot presents (read by a handshake alone: no login, nothing recorded), then what
+/// known_robots says of it.
+pub fn robot_fingerprint_report(args: &RobotFingerprintArgs) -> anyhow::Result<String> {
+    use crate::known_robots::{self, TrustOnFirstUse, Verdict};
+    use gesticulate_qi::{presented_certificate, Endpoint};
+
+    let endpoint = Endpoint::parse(&args.url)?;
+    let presented = presented_certificate(&endpoint)?;
+    let file = match &args.known_robots {
+        Some(f) => f.clone(),
+        None => known_robots::default_path_from_env()?,
+    };
+    let known = TrustOnFirstUse::new(file.clone(), &endpoint);
+    let key = known_robots::key(&endpoint);
+    let verdict = match known.judge(&presented)? {
+        Verdict::Known => format!("the certificate {} records for {key}", file.display()),
+        Verdict::New => format!(
+            "not in {}: the first connection will record it (compare it with the robot's own certificate first, or pin it with --robot-fingerprint)",
+            file.display()
+        ),
+        Verdict::Changed { recorded, line } => format!(
+            "NOT the one {}:{line} records for {key} ({recorded}): a connection would be refused",
+            file.display()
+        ),
+    };
+    Ok(format!("{presented}\n{verdict}\n"))
+}
+
+/// Runs `gesticulate robot-fingerprint`.
+pub fn robot_fingerprint(args: RobotFingerprintArgs) -> anyhow::Result<()> {
+    print!("{}", robot_fingerprint_report(&args)?);
+    Ok(())
 }
 
 /// Arguments of `gesticulate say`.
@@ -183,6 +243,8 @@ mod tests {
             seed: None,
             no_video: false,
             password_file: None,
+            known_robots: None,
+            robot_fingerprint: None,
         }
     }
 

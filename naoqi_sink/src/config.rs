@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use crate::duration::{EspeakVoice, EstimatorKind, Estimators, SpeakingRate};
+use crate::naoqi::RobotAccess;
 use crate::slicing::SliceSettings;
 
 /// Settings of the sink.
@@ -51,6 +52,12 @@ pub struct SinkConfig {
     /// environment variable `GESTICULATE_ROBOT_PASSWORD`); the password itself never
     /// comes from the config or the command line.
     pub password_file: Option<PathBuf>,
+    /// The file of robots whose TLS certificate is trusted (trust on first use; default
+    /// `$XDG_CONFIG_HOME/gesticulate/known_robots`, see [`crate::known_robots`]).
+    pub known_robots: Option<PathBuf>,
+    /// The one certificate the `tcps` robot may present, `sha256:HEX` (instead of
+    /// known_robots).
+    pub robot_fingerprint: Option<String>,
     /// Draw the sim's video when the sink stops (`gesticulate sink` does, from the files
     /// the sim wrote); off saves the time in benchmarks and tests.
     pub sim_video: bool,
@@ -77,6 +84,8 @@ impl Default for SinkConfig {
             seed: None,
             dry_run: false,
             password_file: None,
+            known_robots: None,
+            robot_fingerprint: None,
             sim_video: true,
         }
     }
@@ -135,7 +144,26 @@ impl SinkConfig {
                 "must be positive",
             ));
         }
+        self.robot_access()?;
         Ok(())
+    }
+
+    /// How a `tcps` robot is reached: the password's file, and its certificate by
+    /// known_robots or the pinned fingerprint.
+    pub fn robot_access(&self) -> Result<RobotAccess, InvalidSetting> {
+        let robot_fingerprint = match &self.robot_fingerprint {
+            Some(text) => Some(text.parse().map_err(|_| InvalidSetting {
+                key: "robot_fingerprint",
+                value: text.clone(),
+                why: "expected sha256: and 64 hex digits",
+            })?),
+            None => None,
+        };
+        Ok(RobotAccess {
+            password_file: self.password_file.clone(),
+            known_robots: self.known_robots.clone(),
+            robot_fingerprint,
+        })
     }
 
     pub fn estimators(&self) -> Estimators {
@@ -193,5 +221,28 @@ mod tests {
             ..Default::default()
         };
         assert!(c.validate().unwrap_err().to_string().contains("speed_cap"));
+    }
+
+    #[test]
+    fn the_robots_certificate_settings_sit_beside_the_password_file() {
+        let c: SinkConfig = gesticulate_runtime::config::parse_section(
+            "[sink]\npassword_file = \"/p\"\nknown_robots = \"/k\"\nrobot_fingerprint = \"sha256:e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855\"\n",
+            Path::new("g.toml"),
+            "sink",
+            None,
+        )
+        .unwrap();
+        let access = c.robot_access().unwrap();
+        assert_eq!(access.known_robots.as_deref(), Some(Path::new("/k")));
+        assert_eq!(
+            access.robot_fingerprint,
+            Some(gesticulate_qi::Fingerprint::of(b""))
+        );
+        let c = SinkConfig {
+            robot_fingerprint: Some("sha256:beef".into()),
+            ..Default::default()
+        };
+        let e = c.validate().unwrap_err().to_string();
+        assert!(e.contains("robot_fingerprint") && e.contains("beef"), "{e}");
     }
 }

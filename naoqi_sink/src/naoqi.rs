@@ -15,23 +15,33 @@
 //! `ALTextToSpeech/TextDone` (0 while the robot speaks), read at most every
 //! `SPEECH_POLL_NS`; a robot without ALMemory is taken to speak until the expected end.
 //!
+//! Over `tcps` the robot's certificate is checked inside the TLS handshake, before the
+//! password is sent: pinned (`--robot-fingerprint`) or trusted on first use
+//! ([`crate::known_robots`]). While prepared, the joints are read back at 5 Hz on the
+//! same connection without waiting, and a robot that stops short of what it was sent (a
+//! NAOqi reflex) is logged once per event ([`crate::readback`]).
+//!
 //! With `dry_run` the robot is connected and its pose read, but nothing that moves it is
 //! sent: each command is logged instead, and speech counts as done when the trajectory
 //! it goes with would have ended (by the sink's clock, from [`Robot::tick`]).
 
 use std::collections::VecDeque;
-use std::path::Path;
+use std::path::PathBuf;
+use std::sync::Arc;
 use std::time::Duration;
 
 use gesticulate_runtime::pepper::JOINT_NAMES;
 use gesticulate_runtime::PEPPER_JOINTS;
 
+use crate::known_robots::{self, TrustOnFirstUse};
 use crate::persist::{RobotOriginals, StateFile};
+use crate::readback::{FollowEvent, Readback, Tolerances, READBACK_INTERVAL_NS};
 use crate::robot::{Robot, RobotError, SimulatedSpeech, Trajectory};
 use gesticulate_qi::auth::Credentials;
 use gesticulate_qi::session::CALL_TIMEOUT;
 use gesticulate_qi::{
-    Endpoint, PendingCall, QiError, Secret, ServiceProxy, Session, Signature, Value,
+    CertificateCheck, Endpoint, Fingerprint, PendingCall, QiError, Secret, ServiceProxy, Session,
+    Signature, Value,
 };
 
 /// `wakeUp` may take a few seconds on the robot.
@@ -46,6 +56,36 @@ const TEXT_DONE_KEY: &str = "ALTextToSpeech/TextDone";
 /// Environment variable the robot's password is read from.
 pub const PASSWORD_ENV: &str = "GESTICULATE_ROBOT_PASSWORD";
 
+/// What the sink is given to reach a `tcps` robot safely: where the password is, and
+/// which certificate is the robot's (see [`crate::known_robots`]).
+#[derive(Debug, Clone, Default, PartialEq, Eq)]
+pub struct RobotAccess {
+    /// The password's file (else the environment variable [`PASSWORD_ENV`]).
+    pub password_file: Option<PathBuf>,
+    /// The known_robots file (else [`known_robots::default_path_from_env`]).
+    pub known_robots: Option<PathBuf>,
+    /// The one certificate accepted (then known_robots is neither read nor written).
+    pub robot_fingerprint: Option<Fingerprint>,
+}
+
+impl RobotAccess {
+    /// How a `tcps` robot's certificate is checked: the pinned fingerprint, or trust on
+    /// first use in known_robots.
+    pub fn certificate_check(&self, endpoint: &Endpoint) -> Result<CertificateCheck, RobotError> {
+        if let Some(pin) = self.robot_fingerprint {
+            return Ok(CertificateCheck::Pinned(pin));
+        }
+        let file = match &self.known_robots {
+            Some(f) => f.clone(),
+            None => known_robots::default_path_from_env()
+                .map_err(|e| RobotError::Other(e.to_string()))?,
+        };
+        Ok(CertificateCheck::Policy(Arc::new(TrustOnFirstUse::new(
+            file, endpoint,
+        ))))
+    }
+}
+
 /// How to reach the robot.
 #[derive(Debug, Clone)]
 pub struct NaoqiOptions {
@@ -55,25 +95,29 @@ pub struct NaoqiOptions {
     pub password: Option<Secret>,
     /// Connect and read, never move.
     pub dry_run: bool,
+    /// Which certificate a `tcps` robot must present before the password is sent
+    /// ([`RobotAccess::certificate_check`]); a `tcp` robot has none.
+    pub certificate: CertificateCheck,
 }
 
 impl NaoqiOptions {
-    /// Options for `url`, the password read from `password_file` or the environment
-    /// variable [`PASSWORD_ENV`] when the URL is `tcps`.
-    pub fn new(
-        url: &str,
-        password_file: Option<&Path>,
-        dry_run: bool,
-    ) -> Result<NaoqiOptions, RobotError> {
-        let password = if url.starts_with("tcps://") {
-            Secret::from_file_or_env(password_file, PASSWORD_ENV)?
+    /// Options for `url`: when it is `tcps`, the password read from `access`'s file or the
+    /// environment variable [`PASSWORD_ENV`], and the certificate checked as `access` says.
+    pub fn new(url: &str, access: &RobotAccess, dry_run: bool) -> Result<NaoqiOptions, RobotError> {
+        let endpoint = Endpoint::parse(url).map_err(robot_error)?;
+        let (password, certificate) = if endpoint.tls {
+            (
+                Secret::from_file_or_env(access.password_file.as_deref(), PASSWORD_ENV)?,
+                access.certificate_check(&endpoint)?,
+            )
         } else {
-            None
+            (None, CertificateCheck::AcceptAny)
         };
         Ok(NaoqiOptions {
             url: url.to_string(),
             password,
             dry_run,
+            certificate,
         })
     }
 }
@@ -109,6 +153,7 @@ enum Svc {
 pub struct NaoqiRobot {
     endpoint: Endpoint,
     credentials: Option<Credentials>,
+    certificate: CertificateCheck,
     dry_run: bool,
     link: Option<Link>,
     /// A link was up once: a new one is a reconnect (and redoes the preparation).
@@ -127,6 +172,14 @@ pub struct NaoqiRobot {
     now_ns: u64,
     /// The dry run's speech: as long as its estimate.
     dry_speech: SimulatedSpeech,
+    /// What was sent against what the joints read back ([`crate::readback`]).
+    readback: Readback,
+    /// The joints' reading on its way, and when it was asked for (sink clock).
+    reading: Option<(PendingCall, u64)>,
+    /// When the next reading is due.
+    next_reading_ns: u64,
+    /// A reading failed and was logged (later failures are not, until one succeeds).
+    reading_failed: bool,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -145,6 +198,10 @@ fn robot_error(e: QiError) -> RobotError {
         QiError::Auth { endpoint, reason } => RobotError::Connect {
             url: endpoint,
             reason: format!("login refused: {reason}"),
+        },
+        QiError::CertificateRefused { endpoint, reason } => RobotError::Connect {
+            url: endpoint,
+            reason: format!("certificate refused, nothing sent (no login): {reason}"),
         },
         QiError::ConnectionLost(why) => RobotError::ConnectionLost(why),
         QiError::CallFailed { call, reason } => RobotError::CallFailed { call, reason },
@@ -182,6 +239,7 @@ impl NaoqiRobot {
         let mut robot = NaoqiRobot {
             endpoint,
             credentials,
+            certificate: options.certificate,
             dry_run: options.dry_run,
             link: None,
             connected_once: false,
@@ -194,6 +252,10 @@ impl NaoqiRobot {
             poses: VecDeque::new(),
             now_ns: 0,
             dry_speech: SimulatedSpeech::default(),
+            readback: Readback::new(Tolerances::default()),
+            reading: None,
+            next_reading_ns: 0,
+            reading_failed: false,
         };
         robot.ensure_link()?;
         if robot.dry_run {
@@ -232,7 +294,8 @@ impl NaoqiRobot {
 
     fn open_link(&self) -> Result<Link, RobotError> {
         let session =
-            Session::connect(&self.endpoint, self.credentials.as_ref()).map_err(robot_error)?;
+            Session::connect(&self.endpoint, self.credentials.as_ref(), &self.certificate)
+                .map_err(robot_error)?;
         let optional = |name: &str| match session.service(name) {
             Ok(s) => Ok(Some(s)),
             Err(QiError::NoSuchService(_)) => {
@@ -263,6 +326,8 @@ impl NaoqiRobot {
         self.motion = None;
         self.speech = None;
         self.poses.clear();
+        self.reading = None;
+        self.readback.stopped();
         self.link = Some(self.open_link()?);
         self.connected_once = true;
         if reconnecting && self.prepared {
@@ -458,6 +523,94 @@ impl NaoqiRobot {
     }
 }
 
+impl NaoqiRobot {
+    /// Reads the joints back at [`READBACK_INTERVAL_NS`] on the live connection without
+    /// waiting (the reply is collected on a later tick) and logs once per event when the
+    /// robot stops short of what it was sent ([`crate::readback`]). Never fails the
+    /// command path: a failed reading is logged once and the next one tried.
+    fn read_back(&mut self, now_ns: u64) {
+        self.readback.advance(now_ns);
+        if let Some((pending, asked_ns)) = &self.reading {
+            let Some(result) = pending.poll() else { return };
+            let asked_ns = *asked_ns;
+            self.reading = None;
+            match result.map_err(robot_error).and_then(|v| parse_angles(&v)) {
+                Ok(sensed) => {
+                    self.reading_failed = false;
+                    if let Some(event) = self.readback.on_reading(asked_ns, &sensed) {
+                        log_follow_event(&event, &self.endpoint);
+                    }
+                }
+                Err(e) => self.reading_failed(&e),
+            }
+        }
+        if now_ns < self.next_reading_ns || !self.link.as_ref().is_some_and(Link::is_alive) {
+            return;
+        }
+        self.next_reading_ns = now_ns + READBACK_INTERVAL_NS;
+        let asked = self.service(Svc::Motion).and_then(|motion| {
+            motion
+                .call_async("getAngles", Some("(mb)"), &sensed_angles_args())
+                .map_err(robot_error)
+        });
+        match asked {
+            Ok(pending) => self.reading = Some((pending, now_ns)),
+            Err(e) => self.reading_failed(&e),
+        }
+    }
+
+    fn reading_failed(&mut self, e: &RobotError) {
+        if !self.reading_failed {
+            tracing::warn!(robot = %self.endpoint, "cannot read the joints back ({e}): whether the robot follows is not known until a reading succeeds");
+        }
+        self.reading_failed = true;
+    }
+}
+
+/// Logs what the readback found, once per event.
+fn log_follow_event(event: &FollowEvent, robot: &Endpoint) {
+    match event {
+        FollowEvent::StoppedShort(shortfalls) => {
+            let joints = shortfalls
+                .iter()
+                .map(ToString::to_string)
+                .collect::<Vec<_>>()
+                .join(", ");
+            tracing::warn!(
+                %robot,
+                "the robot stopped short of what it was sent (rad; a NAOqi reflex such as its collision protection may have stopped it): {joints}"
+            );
+        }
+        FollowEvent::FollowsAgain => {
+            tracing::info!(%robot, "the robot follows what it is sent again");
+        }
+    }
+}
+
+/// `getAngles`' arguments: every joint, sensed (not the last command).
+fn sensed_angles_args() -> [Value; 2] {
+    [joint_names(), Value::Bool(true)]
+}
+
+/// A pose from `getAngles`' reply.
+fn parse_angles(v: &Value) -> Result<[f32; PEPPER_JOINTS], RobotError> {
+    let items = v.as_slice().unwrap_or(&[]);
+    let mut pose = [0.0; PEPPER_JOINTS];
+    if items.len() != PEPPER_JOINTS {
+        return Err(RobotError::CallFailed {
+            call: "ALMotion.getAngles".into(),
+            reason: format!("{} angles for {PEPPER_JOINTS} joints", items.len()),
+        });
+    }
+    for (slot, item) in pose.iter_mut().zip(items) {
+        *slot = item.as_f64().ok_or_else(|| RobotError::CallFailed {
+            call: "ALMotion.getAngles".into(),
+            reason: "an angle is not a number".into(),
+        })? as f32;
+    }
+    Ok(pose)
+}
+
 /// `angleInterpolation`'s arguments: names, per-joint angle lists, per-joint time lists,
 /// absolute.
 pub fn angle_interpolation_args(trajectory: &Trajectory) -> [Value; 4] {
@@ -510,6 +663,7 @@ impl Robot for NaoqiRobot {
         }
         self.ensure_link()?;
         self.prepare_link()?;
+        self.readback.stopped();
         self.prepared = true;
         Ok(())
     }
@@ -519,24 +673,10 @@ impl Robot for NaoqiRobot {
             Svc::Motion,
             "getAngles",
             Some("(mb)"),
-            &[joint_names(), Value::Bool(true)],
+            &sensed_angles_args(),
             CALL_TIMEOUT,
         )?;
-        let items = v.as_slice().unwrap_or(&[]);
-        let mut pose = [0.0; PEPPER_JOINTS];
-        if items.len() != PEPPER_JOINTS {
-            return Err(RobotError::CallFailed {
-                call: "ALMotion.getAngles".into(),
-                reason: format!("{} angles for {PEPPER_JOINTS} joints", items.len()),
-            });
-        }
-        for (slot, item) in pose.iter_mut().zip(items) {
-            *slot = item.as_f64().ok_or_else(|| RobotError::CallFailed {
-                call: "ALMotion.getAngles".into(),
-                reason: "an angle is not a number".into(),
-            })? as f32;
-        }
-        Ok(pose)
+        parse_angles(&v)
     }
 
     fn start_trajectory(&mut self, trajectory: &Trajectory) -> Result<(), RobotError> {
@@ -553,6 +693,7 @@ impl Robot for NaoqiRobot {
         }
         let args = angle_interpolation_args(trajectory);
         self.motion = Some(self.send(Svc::Motion, "angleInterpolation", Some("(mmmb)"), &args)?);
+        self.readback.sent_trajectory(trajectory, self.now_ns);
         Ok(())
     }
 
@@ -587,6 +728,7 @@ impl Robot for NaoqiRobot {
         ];
         let pending = self.send(Svc::Motion, "setAngles", Some("(mmf)"), &args)?;
         self.poses.push_back(pending);
+        self.readback.sent_pose(*pose, speed_fraction, self.now_ns);
         Ok(())
     }
 
@@ -651,11 +793,15 @@ impl Robot for NaoqiRobot {
             CALL_TIMEOUT,
         )?;
         self.motion = None;
+        self.readback.stopped();
         Ok(())
     }
 
     fn tick(&mut self, now_ns: u64) -> Result<(), RobotError> {
         self.now_ns = now_ns;
+        if !self.dry_run && self.prepared {
+            self.read_back(now_ns);
+        }
         if let Some(result) = self.motion.as_ref().and_then(PendingCall::poll) {
             self.motion = None;
             result.map_err(robot_error)?;
@@ -757,6 +903,7 @@ mod tests {
             url: "tcps://127.0.0.1:1".into(),
             password: None,
             dry_run: false,
+            certificate: CertificateCheck::AcceptAny,
         };
         let err = NaoqiRobot::connect(options).err().unwrap().to_string();
         assert!(err.contains("password"), "{err}");

@@ -997,7 +997,7 @@ pub fn run(config: SinkConfig, url: &crate::backend::RobotUrl) -> anyhow::Result
     let opened = crate::backend::open_robot(
         url,
         config.dry_run,
-        config.password_file.as_deref(),
+        &config.robot_access()?,
         Some(state.clone()),
     )
     .context("cannot open the robot")?;

@@ -9,7 +9,7 @@ use std::time::Duration;
 
 use gesticulate_naoqi_sink::naoqi::{NaoqiOptions, NaoqiRobot};
 use gesticulate_naoqi_sink::robot::{Robot, RobotError, Trajectory};
-use gesticulate_qi::{Endpoint, Session};
+use gesticulate_qi::{CertificateCheck, Endpoint, Session};
 use gesticulate_runtime::pepper::{PepperJoint, JOINT_NAMES, REST_POSE};
 use gesticulate_runtime::PEPPER_JOINTS;
 use peer::{floats, strings, wait_for, FakeNaoqi};
@@ -19,6 +19,7 @@ fn options(url: &str, dry_run: bool) -> NaoqiOptions {
         url: url.to_string(),
         password: None,
         dry_run,
+        certificate: CertificateCheck::AcceptAny,
     }
 }
 
@@ -61,7 +62,12 @@ fn drives_the_libqi_stand_in() {
     robot.tick(0).unwrap();
 
     // Ending the speech on the robot side shows up as speech_done.
-    let session = Session::connect(&Endpoint::parse(&fake.url).unwrap(), None).unwrap();
+    let session = Session::connect(
+        &Endpoint::parse(&fake.url).unwrap(),
+        None,
+        &CertificateCheck::AcceptAny,
+    )
+    .unwrap();
     let tts = session.service("ALTextToSpeech").unwrap();
     tts.call("stopAll", Some("()"), &[], Duration::from_secs(5))
         .unwrap();

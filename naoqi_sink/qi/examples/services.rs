@@ -2,10 +2,11 @@
 //!
 //! ```text
 //! cargo run -p gesticulate-qi --example services -- tcp://pepper.local:9559
-//! QI_PASSWORD=... cargo run -p gesticulate-qi --example services -- tcps://nao@pepper.local:9503
+//! QI_PASSWORD=... QI_FINGERPRINT=sha256:... cargo run -p gesticulate-qi --example services -- tcps://nao@pepper.local:9503
 //! ```
 
-use gesticulate_qi::{Endpoint, Secret, Session};
+#[path = "common/mod.rs"]
+mod common;
 
 fn main() -> std::process::ExitCode {
     match run() {
@@ -21,12 +22,7 @@ fn run() -> Result<(), Box<dyn std::error::Error>> {
     let Some(url) = std::env::args().nth(1) else {
         return Err("usage: services ROBOT_URL".into());
     };
-    let endpoint = Endpoint::parse(&url)?;
-    let credentials = match Secret::from_file_or_env(None, "QI_PASSWORD")? {
-        Some(password) if endpoint.tls => Some(endpoint.login(password)),
-        _ => None,
-    };
-    let session = Session::connect(&endpoint, credentials.as_ref())?;
+    let session = common::robot_session(&url)?;
     for service in session.services()? {
         println!(
             "{:4}  {:32}  {}",

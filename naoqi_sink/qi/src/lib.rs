@@ -4,12 +4,15 @@
 //!
 //! ```no_run
 //! use std::time::Duration;
-//! use gesticulate_qi::{Endpoint, Session, Value};
+//! use gesticulate_qi::{CertificateCheck, Endpoint, Session, Value};
 //!
 //! # fn main() -> Result<(), gesticulate_qi::QiError> {
 //! // NAOqi 2.5: plain TCP on port 9559. NAOqi 2.9: `tcps://nao@HOST:9503` and
-//! // `Credentials` (see the `say` example).
-//! let robot = Session::connect(&Endpoint::parse("tcp://pepper.local:9559")?, None)?;
+//! // `Credentials`, and the certificate checked: `CertificateCheck::Pinned` (see the
+//! // `say` example) or a `CertificatePolicy` such as trust on first use.
+//! // Plain tcp has no certificate to check: AcceptAny has nothing to accept.
+//! let url = Endpoint::parse("tcp://pepper.local:9559")?;
+//! let robot = Session::connect(&url, None, &CertificateCheck::AcceptAny)?;
 //! let tts = robot.service("ALTextToSpeech")?;
 //! // `say` returns when the robot has finished speaking.
 //! tts.call("say", Some("(s)"), &[Value::String("Hello".into())], Duration::from_secs(30))?;
@@ -20,7 +23,7 @@
 //! Layers, each usable alone: [`message`] (the 28-byte header and framing),
 //! [`signature`] (type signatures such as `(mmf)`), [`value`] (the binary codec that
 //! libqi's `binarycodec.cpp` defines), [`auth`] (capability maps, login, [`auth::Secret`]),
-//! [`tls`] (rustls client for `tcps://`), [`session`] (a connection with a reader thread,
+//! [`tls`] (rustls client for `tcps://`, the robot's certificate checked by fingerprint), [`session`] (a connection with a reader thread,
 //! the ServiceDirectory lookup, `metaObject` and method calls).
 //!
 //! Method numbers are not fixed across NAOqi versions: a [`ServiceProxy`] picks a method
@@ -40,8 +43,11 @@ pub mod value;
 pub use auth::Credentials;
 pub use auth::Secret;
 pub use message::{Message, MessageKind};
-pub use session::{Endpoint, PendingCall, QiError, ServiceInfo, ServiceProxy, Session};
+pub use session::{
+    presented_certificate, Endpoint, PendingCall, QiError, ServiceInfo, ServiceProxy, Session,
+};
 pub use signature::Signature;
+pub use tls::{CertificateCheck, CertificatePolicy, Fingerprint};
 pub use value::Value;
 
 /// `text` cut to its first `max_chars` characters (with how long it was), for messages

@@ -25,6 +25,7 @@ use crate::message::{
     FLAG_DYNAMIC_PAYLOAD, OBJECT_MAIN, SERVICE_DIRECTORY, SERVICE_SERVER,
 };
 use crate::signature::Signature;
+use crate::tls::{CertificateCheck, Fingerprint, HandshakeError};
 use crate::value::{self, CodecError, Value};
 
 /// The reply type of `metaObject` (libqi's `MetaObject` struct), the same since libqi 2.0.
@@ -69,6 +70,9 @@ pub enum QiError {
     Connect { endpoint: String, reason: String },
     #[error("login to {endpoint} refused: {reason}")]
     Auth { endpoint: String, reason: String },
+    /// The robot's TLS certificate was not the one trusted: nothing was sent to it.
+    #[error("{endpoint}: certificate refused, nothing sent (no login): {reason}")]
+    CertificateRefused { endpoint: String, reason: String },
     #[error("connection lost: {0}")]
     ConnectionLost(String),
     #[error("{call} failed: {reason}")]
@@ -401,47 +405,96 @@ impl Shared {
 /// One connection to one endpoint, logged in.
 pub struct Connection {
     endpoint: Endpoint,
+    /// The fingerprint of the robot's certificate (`tcps`).
+    certificate: Option<Fingerprint>,
     shared: Arc<Shared>,
     socket: TcpStream,
     reader: Option<JoinHandle<()>>,
 }
 
+/// The error for a failed connection to `endpoint`.
+fn connect_error(endpoint: &Endpoint) -> impl Fn(String) -> QiError + '_ {
+    move |reason| QiError::Connect {
+        endpoint: endpoint.to_string(),
+        reason,
+    }
+}
+
+/// A TCP connection to the first of `endpoint`'s addresses that answers.
+fn connect_socket(endpoint: &Endpoint) -> Result<TcpStream, QiError> {
+    let connect_err = connect_error(endpoint);
+    let addrs: Vec<_> = (endpoint.host.as_str(), endpoint.port)
+        .to_socket_addrs()
+        .map_err(|e| connect_err(e.to_string()))?
+        .collect();
+    let mut last = "no address".to_string();
+    for a in addrs {
+        match TcpStream::connect_timeout(&a, CONNECT_TIMEOUT) {
+            Ok(s) => return Ok(s),
+            Err(e) => last = e.to_string(),
+        }
+    }
+    Err(connect_err(last))
+}
+
+/// The TLS handshake with `endpoint`, its certificate accepted as `check` says.
+fn tls_handshake(
+    socket: &mut TcpStream,
+    endpoint: &Endpoint,
+    check: &CertificateCheck,
+) -> Result<(ClientConnection, Fingerprint), QiError> {
+    socket
+        .set_read_timeout(Some(CONNECT_TIMEOUT))
+        .map_err(|e| connect_error(endpoint)(e.to_string()))?;
+    let tls = crate::tls::handshake(socket, &endpoint.host, check).map_err(|e| match e {
+        HandshakeError::Refused(reason) => QiError::CertificateRefused {
+            endpoint: endpoint.to_string(),
+            reason,
+        },
+        e @ HandshakeError::Io(_) => connect_error(endpoint)(e.to_string()),
+    })?;
+    socket
+        .set_read_timeout(None)
+        .map_err(|e| connect_error(endpoint)(e.to_string()))?;
+    Ok(tls)
+}
+
+/// The fingerprint of the certificate a `tcps` robot presents, read by a handshake that
+/// accepts any certificate and then closes: nothing else is sent (no login).
+pub fn presented_certificate(endpoint: &Endpoint) -> Result<Fingerprint, QiError> {
+    if !endpoint.tls {
+        return Err(QiError::BadUrl {
+            url: endpoint.to_string(),
+            reason: "only a tcps:// robot has a certificate (NAOqi 2.5 speaks plain tcp)".into(),
+        });
+    }
+    let mut socket = connect_socket(endpoint)?;
+    let (mut tls, presented) = tls_handshake(&mut socket, endpoint, &CertificateCheck::AcceptAny)?;
+    tls.send_close_notify();
+    let _ = tls.complete_io(&mut socket);
+    let _ = socket.shutdown(Shutdown::Both);
+    Ok(presented)
+}
+
 impl Connection {
-    /// Connects, runs TLS if `tcps`, starts the reader thread and logs in.
+    /// Connects, runs TLS if `tcps` (the certificate accepted as `check` says, before
+    /// anything is sent), starts the reader thread and logs in.
     pub fn open(
         endpoint: &Endpoint,
         credentials: Option<&Credentials>,
+        check: &CertificateCheck,
     ) -> Result<Connection, QiError> {
-        let connect_err = |reason: String| QiError::Connect {
-            endpoint: endpoint.to_string(),
-            reason,
-        };
-        let addrs: Vec<_> = (endpoint.host.as_str(), endpoint.port)
-            .to_socket_addrs()
-            .map_err(|e| connect_err(e.to_string()))?
-            .collect();
-        let mut last = "no address".to_string();
-        let mut socket = None;
-        for a in addrs {
-            match TcpStream::connect_timeout(&a, CONNECT_TIMEOUT) {
-                Ok(s) => {
-                    socket = Some(s);
-                    break;
-                }
-                Err(e) => last = e.to_string(),
-            }
-        }
-        let mut socket = socket.ok_or_else(|| connect_err(last))?;
+        let connect_err = connect_error(endpoint);
+        let mut socket = connect_socket(endpoint)?;
         let _ = socket.set_nodelay(true);
         if let Err(e) = detect_lost_peer(&socket) {
             tracing::warn!("no TCP keepalive on {endpoint}: {e}; a silent robot is noticed late");
         }
         let io = |e: std::io::Error| connect_err(e.to_string());
+        let mut certificate = None;
         let (writer, reader): (Writer, Box<dyn Read + Send>) = if endpoint.tls {
-            socket.set_read_timeout(Some(CONNECT_TIMEOUT)).map_err(io)?;
-            let tls = crate::tls::handshake(&mut socket, &endpoint.host)
-                .map_err(|e| connect_err(format!("TLS: {e}")))?;
-            socket.set_read_timeout(None).map_err(io)?;
+            let (tls, presented) = tls_handshake(&mut socket, endpoint, check)?;
+            certificate = Some(presented);
             let conn = Arc::new(Mutex::new(tls));
             (
                 Writer::Tls {
@@ -474,6 +527,7 @@ impl Connection {
             .map_err(io)?;
         let connection = Connection {
             endpoint: endpoint.clone(),
+            certificate,
             shared,
             socket,
             reader: Some(reader),
@@ -829,6 +883,9 @@ fn not_service_info(what: String, reply: &Value, expected: &Signature) -> QiErro
 pub struct Session {
     endpoint: Endpoint,
     credentials: Option<Credentials>,
+    /// How the main connection's certificate was checked; the robot's other endpoints
+    /// must then present the certificate the main connection did.
+    check: CertificateCheck,
     main: Arc<Connection>,
     directory: ServiceProxy,
     others: Mutex<Vec<Arc<Connection>>>,
@@ -836,16 +893,23 @@ pub struct Session {
 
 impl Session {
     /// Connects and logs in (with `credentials` if given), then reads the
-    /// ServiceDirectory's metaObject.
+    /// ServiceDirectory's metaObject. Over `tcps` the robot's certificate is accepted as
+    /// `check` says, before the login is sent ([`crate::tls`]); over `tcp` there is none.
     pub fn connect(
         endpoint: &Endpoint,
         credentials: Option<&Credentials>,
+        check: &CertificateCheck,
     ) -> Result<Session, QiError> {
-        let main = Arc::new(Connection::open(endpoint, credentials)?);
+        let main = Arc::new(Connection::open(endpoint, credentials, check)?);
         let directory = ServiceProxy::fetch(main.clone(), "ServiceDirectory", SERVICE_DIRECTORY)?;
+        let check = match main.certificate {
+            Some(presented) => CertificateCheck::Pinned(presented),
+            None => check.clone(),
+        };
         Ok(Session {
             endpoint: endpoint.clone(),
             credentials: credentials.cloned(),
+            check,
             main,
             directory,
             others: Mutex::new(Vec::new()),
@@ -854,6 +918,11 @@ impl Session {
 
     pub fn endpoint(&self) -> &Endpoint {
         &self.endpoint
+    }
+
+    /// The fingerprint of the certificate the robot presented (`tcps`), `None` over `tcp`.
+    pub fn certificate(&self) -> Option<Fingerprint> {
+        self.main.certificate
     }
 
     /// Whether the main connection is still up.
@@ -939,7 +1008,7 @@ impl Session {
                 .filter(|e| e.tls == self.endpoint.tls)
                 .take(MAX_ENDPOINTS_TRIED)
             {
-                if let Ok(c) = Connection::open(e, self.credentials.as_ref()) {
+                if let Ok(c) = Connection::open(e, self.credentials.as_ref(), &self.check) {
                     let c = Arc::new(c);
                     others.push(c.clone());
                     return c;

@@ -12,7 +12,7 @@ use std::time::Duration;
 use gesticulate_qi::hostile::{self, CLASSES};
 use gesticulate_qi::message::{read_message, Address, Message, MessageKind, MAX_PAYLOAD};
 use gesticulate_qi::session::CONNECT_TIMEOUT;
-use gesticulate_qi::{Endpoint, QiError, Session};
+use gesticulate_qi::{CertificateCheck, Endpoint, QiError, Session};
 
 /// Longer than any wait of the client (the login's timeout): past it, the client hangs.
 const HANG: Duration = Duration::from_secs(60);
@@ -46,7 +46,8 @@ fn connect_to(answer: Answer) -> QiError {
 fn connect_to_robot((endpoint, robot): (Endpoint, JoinHandle<()>)) -> QiError {
     let (tx, rx) = mpsc::channel();
     std::thread::spawn(move || {
-        let _ = tx.send(Session::connect(&endpoint, None).map(|_| ()));
+        let _ =
+            tx.send(Session::connect(&endpoint, None, &CertificateCheck::AcceptAny).map(|_| ()));
     });
     let result = rx
         .recv_timeout(HANG)

@@ -6,14 +6,19 @@ mod peer;
 
 use std::time::Duration;
 
-use gesticulate_qi::{Endpoint, QiError, Session, Value};
+use gesticulate_qi::{CertificateCheck, Endpoint, QiError, Session, Value};
 use peer::FakeNaoqi;
 
 #[test]
 fn lists_the_service_directory() {
     let Some(python) = peer::python() else { return };
     let fake = FakeNaoqi::start(&python, "tcp://127.0.0.1:0");
-    let session = Session::connect(&Endpoint::parse(&fake.url).unwrap(), None).unwrap();
+    let session = Session::connect(
+        &Endpoint::parse(&fake.url).unwrap(),
+        None,
+        &CertificateCheck::AcceptAny,
+    )
+    .unwrap();
     let services = session.services().unwrap();
     let names: Vec<&str> = services.iter().map(|s| s.name.as_str()).collect();
     // libqi's own directory first (service 1), then what the stand-in registered.
@@ -29,7 +34,12 @@ fn lists_the_service_directory() {
 fn errors_are_errors() {
     let Some(python) = peer::python() else { return };
     let fake = FakeNaoqi::start(&python, "tcp://127.0.0.1:0");
-    let session = Session::connect(&Endpoint::parse(&fake.url).unwrap(), None).unwrap();
+    let session = Session::connect(
+        &Endpoint::parse(&fake.url).unwrap(),
+        None,
+        &CertificateCheck::AcceptAny,
+    )
+    .unwrap();
     let motion = session.service("ALMotion").unwrap();
     let err = motion
         .call(

@@ -10,7 +10,7 @@ client must find them through metaObject and encode its arguments as the real ro
 expects.
 
     fake_naoqi.py --url tcp://127.0.0.1:0 --record calls.jsonl --ready ready.txt
-                  [--say-seconds S | --say-wpm W]
+                  [--say-seconds S | --say-wpm W] [--stop-short JOINT=LIMIT ...]
 
 Writes the endpoint it listens on to the `--ready` file once the services are registered.
 It is stateful, as a robot is, and outlives its clients: the joints follow each
@@ -20,7 +20,10 @@ them mid-motion; its record keeps the `start` pose), which returns when the moti
 `ALTextToSpeech.stopAll` or 20 s (or `--say-seconds`, or `--say-wpm`: a voice of that
 length), and `ALMemory.getData("ALTextToSpeech/TextDone")` says 0 while it speaks, as
 NAOqi does; Autonomous Life's state and speaking movement's switch are kept (starting
-`solitary` and enabled). Non-finite numbers are recorded as strings ("nan", "inf").
+`solitary` and enabled). `--stop-short HeadYaw=0.2` plays a NAOqi reflex (collision
+protection stopping an arm): that joint never goes past 0.2 from the side it starts on,
+whatever it is sent, and `getAngles` says where it stopped. Non-finite numbers are
+recorded as strings ("nan", "inf").
 """
 import argparse
 import json
@@ -81,6 +84,13 @@ JOINTS = ["HeadYaw", "HeadPitch", "LShoulderPitch", "LShoulderRoll", "LElbowYaw"
           "RElbowYaw", "RElbowRoll", "RWristYaw", "RHand"]
 
 
+# Where the joints start, as a robot just switched on.
+INITIAL_POSE = {name: 0.0 for name in JOINTS}
+INITIAL_POSE.update({"LShoulderPitch": 1.5, "RShoulderPitch": 1.5, "LHand": 0.6, "RHand": 0.6})
+# --stop-short: joint -> the limit a reflex stops it at.
+REFLEXES = {}
+
+
 class Interpolation:
     """An angleInterpolation in progress: piecewise linear from the pose it started from
     through its keyframes, as the robot's joints move."""
@@ -119,11 +129,18 @@ class Interpolation:
 @qi.multiThreaded()
 class ALMotion:
     def __init__(self):
-        self.base = {name: 0.0 for name in JOINTS}
-        self.base.update({"LShoulderPitch": 1.5, "RShoulderPitch": 1.5, "LHand": 0.6,
-                          "RHand": 0.6})
+        self.base = dict(INITIAL_POSE)
         self.task = None
         self.lock = threading.Lock()
+
+    def _stopped_short(self, angles):
+        """`angles` with the joints of --stop-short held at their limit (a reflex)."""
+        out = dict(angles)
+        for name, limit in REFLEXES.items():
+            if name in out:
+                starts_below = INITIAL_POSE.get(name, 0.0) <= limit
+                out[name] = min(out[name], limit) if starts_below else max(out[name], limit)
+        return out
 
     def _angles(self):
         """Where the joints are now; settles a finished or killed task into the base."""
@@ -134,7 +151,7 @@ class ALMotion:
         if self.task is None:
             return dict(self.base)
         now = time.monotonic()
-        angles = self.task.angles_at(now)
+        angles = self._stopped_short(self.task.angles_at(now))
         if self.task.killed.is_set() or now - self.task.t0 >= self.task.end:
             self.base = angles
             self.task = None
@@ -143,7 +160,7 @@ class ALMotion:
     def _stop_task(self):
         with self.lock:
             if self.task is not None:
-                self.base = self.task.angles_at(time.monotonic())
+                self.base = self._stopped_short(self.task.angles_at(time.monotonic()))
                 self.task.killed.set()
                 self.task = None
 
@@ -165,6 +182,7 @@ class ALMotion:
         with self.lock:
             for n, a in zip(names, angles):
                 self.base[n] = a
+            self.base = self._stopped_short(self.base)
 
     @qi.bind(qi.List(qi.Float), (qi.Dynamic, qi.Bool))
     def getAngles(self, names, use_sensors):
@@ -293,7 +311,14 @@ def main():
                         help="say returns after this long, as a voice would")
     parser.add_argument("--say-wpm", type=float, default=None,
                         help="say lasts as long as a voice of this many words a minute")
+    parser.add_argument("--stop-short", action="append", default=[], metavar="JOINT=LIMIT",
+                        help="the joint stops at LIMIT whatever it is sent, as a reflex")
     ARGS = parser.parse_args()
+    for spec in ARGS.stop_short:
+        name, _, limit = spec.partition("=")
+        if name not in JOINTS:
+            parser.error("--stop-short %s: no joint %r" % (spec, name))
+        REFLEXES[name] = float(limit)
     RECORD = open(ARGS.record, "w", buffering=1)
     app = qi.Application(["fake_naoqi"])
     session = qi.Session()
