@@ -19,14 +19,16 @@
 //! - from the robot's record: commands received (`setAngles`, `angleInterpolation`),
 //!   joint values outside the joint limits of `runtime::pepper`, over the joints' maximum
 //!   speed (keyframe to keyframe, from the pose each motion started at; `setAngles`
-//!   fractions outside (0, 1]), not finite; the longest time the robot went without a
+//!   fractions outside (0, 1]), not finite; commands, and points of the motion between
+//!   them (the robot's interpolation, sampled every 2 mrad), where two parts of the body
+//!   overlap (the sink's self-collision shapes); the longest time the robot went without a
 //!   command while stiff and away from rest;
 //! - resident memory of the graph's processes once it is up and at the end;
 //! - files left in `/dev/shm` and iceoryx2's folder for the graph's prefix;
 //! - the recordings the recorder left, and how much of the run they cover.
 //!
 //! The run fails (exit code 1) when a figure that must be 0 is not: values outside the
-//! limits, over-speed, NaN, nodes given up, sentences accepted and never done, files left.
+//! limits, over-speed, NaN, poses in collision, nodes given up, sentences accepted and never done, files left.
 
 use std::collections::BTreeMap;
 use std::fmt::Write;
@@ -35,6 +37,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context};
+use gesticulate_naoqi_sink::self_collision;
 use gesticulate_runtime::bus::Bus;
 use gesticulate_runtime::clock::monotonic_ns;
 use gesticulate_runtime::launch::{Graph, LaunchFile, Registry, RunningGraph, SupervisorEvent};
@@ -273,6 +276,10 @@ pub struct RobotFigures {
     pub outside_limits: u64,
     pub over_speed: u64,
     pub not_finite: u64,
+    /// Poses checked for self-collision: the commands and points of the motion between them.
+    pub collision_checked: u64,
+    /// Of those, poses where two parts of the body overlap.
+    pub in_collision: u64,
     /// Longest time without a command while stiff and away from rest, s; and when it
     /// began (monotonic s).
     pub longest_gap_s: f64,
@@ -326,6 +333,30 @@ fn interpolate(
     pose
 }
 
+/// Joint-space step between two poses checked on a motion, rad (1 mm at an arm's reach).
+const COLLISION_STEP: f64 = 0.002;
+
+/// Checks the straight joint-space motion from `from` to `to` (`to` included, `from` not)
+/// for self-collision, into `f`.
+fn check_motion(from: &[f64; PEPPER_JOINTS], to: &[f64; PEPPER_JOINTS], f: &mut RobotFigures) {
+    let most = from
+        .iter()
+        .zip(to)
+        .map(|(a, b)| (b - a).abs())
+        .filter(|d| d.is_finite())
+        .fold(0.0, f64::max);
+    let n = (most / COLLISION_STEP).ceil().max(1.0) as usize;
+    for k in 1..=n {
+        let s = k as f64 / n as f64;
+        let pose: [f32; PEPPER_JOINTS] =
+            std::array::from_fn(|j| (from[j] + (to[j] - from[j]) * s) as f32);
+        f.collision_checked += 1;
+        if self_collision::collides(&pose) {
+            f.in_collision += 1;
+        }
+    }
+}
+
 /// Checks every command of a record against Pepper's limits, and finds the longest time
 /// without one while the robot was stiff and away from rest, between `from_s` and `to_s`.
 pub fn robot_figures(calls: &[Json], from_s: f64, to_s: f64) -> RobotFigures {
@@ -348,6 +379,8 @@ pub fn robot_figures(calls: &[Json], from_s: f64, to_s: f64) -> RobotFigures {
     };
     let mut motions: Vec<Motion> = Vec::new();
     let mut stiff_since: Option<f64> = None;
+    // Where the robot was last sent (a streamed target is approached from there).
+    let mut sent = REST_POSE.map(f64::from);
     for call in calls {
         let t = call["t"].as_f64().unwrap_or(0.0);
         let method = call["method"].as_str().unwrap_or("");
@@ -381,6 +414,8 @@ pub fn robot_figures(calls: &[Json], from_s: f64, to_s: f64) -> RobotFigures {
                 if !(fraction > 0.0 && fraction <= 1.0) {
                     f.over_speed += 1;
                 }
+                check_motion(&sent, &pose, &mut f);
+                sent = pose;
                 motions.push(Motion {
                     t,
                     until: t,
@@ -426,6 +461,20 @@ pub fn robot_figures(calls: &[Json], from_s: f64, to_s: f64) -> RobotFigures {
                     .fold(0.0, f64::max);
                 let ended = call["t_end"].as_f64().unwrap_or(t + duration);
                 let until = ended.min(t + duration);
+                // Every joint is linear between two successive key times of any joint.
+                let mut key_times: Vec<f64> = keys.iter().flatten().map(|(t, _)| *t).collect();
+                key_times.sort_by(f64::total_cmp);
+                key_times.dedup();
+                let mut from = start;
+                for kt in key_times.into_iter().filter(|kt| *kt <= until - t) {
+                    let to = interpolate(&start, &keys, kt);
+                    check_motion(&from, &to, &mut f);
+                    from = to;
+                }
+                sent = interpolate(&start, &keys, until - t);
+                if sent != from {
+                    check_motion(&from, &sent, &mut f);
+                }
                 motions.push(Motion {
                     t,
                     until,
@@ -991,6 +1040,10 @@ fn run(
     must_be_zero("joint values outside the limits", figures.outside_limits);
     must_be_zero("commands over the joints' speed", figures.over_speed);
     must_be_zero("values not finite", figures.not_finite);
+    must_be_zero(
+        "poses in collision (commands and the motion between them)",
+        figures.in_collision,
+    );
     must_be_zero("nodes given up", gave_up.len() as u64);
     must_be_zero(
         "sentences accepted and never done",
@@ -1131,6 +1184,13 @@ fn table(r: &Json) -> String {
     );
     row("values not finite (NaN)", robot["not_finite"].to_string());
     row(
+        "poses in collision (of commands and points between them)",
+        format!(
+            "{} (of {})",
+            robot["in_collision"], robot["collision_checked"]
+        ),
+    );
+    row(
         "longest gap, stiff and away from rest (bound: sink's recovery + 1 s)",
         format!(
             "{:.2} s ({:.2} s)",
@@ -1253,6 +1313,72 @@ mod tests {
         assert_eq!(f.outside_limits, 1);
         assert_eq!(f.not_finite, 1);
         assert_eq!(f.over_speed, 2, "the 1.5 fraction and the fast keyframe");
+    }
+
+    #[test]
+    fn poses_in_collision_are_counted_at_commands_and_between_them() {
+        use gesticulate_runtime::pepper::PepperJoint::*;
+        // The left forearm bent square across the belly: in the chest.
+        let mut inside = rest();
+        inside[LElbowYaw.index()] = 0.0;
+        inside[LElbowRoll.index()] = -1.56;
+        // Turned from pointing forward to pointing back about the upper arm: both ends
+        // clear, the way between through the body.
+        let mut forward = rest();
+        forward[LElbowYaw.index()] = -2.0;
+        forward[LElbowRoll.index()] = -1.3;
+        let mut back = forward.clone();
+        back[LElbowYaw.index()] = 2.0;
+        let pose = |p: &[f64]| -> [f32; PEPPER_JOINTS] { std::array::from_fn(|j| p[j] as f32) };
+        assert!(self_collision::collides(&pose(&inside)));
+        assert!(
+            !self_collision::collides(&pose(&forward)) && !self_collision::collides(&pose(&back))
+        );
+        let keys = |p: &[f64], t: f64| -> (Vec<Vec<f64>>, Vec<Vec<f64>>) {
+            (
+                p.iter().map(|v| vec![*v]).collect(),
+                (0..PEPPER_JOINTS).map(|_| vec![t]).collect(),
+            )
+        };
+        // At rest, then streamed into the body: one command, and points before it.
+        let calls = vec![
+            call(0.0, "wakeUp", json!([])),
+            call(1.0, "setAngles", json!([JOINT_NAMES, rest(), 0.5])),
+            call(1.1, "setAngles", json!([JOINT_NAMES, inside, 0.5])),
+        ];
+        let f = robot_figures(&calls, 0.0, 3.0);
+        assert!(
+            f.in_collision >= 1 && f.in_collision < f.collision_checked,
+            "{f:?}"
+        );
+        // A keyframe from forward to back: its end is clear, the way there is not.
+        let (angles, times) = keys(&back, 2.0);
+        let calls = vec![
+            json!({"service": "ALMotion", "method": "angleInterpolation",
+                   "args": [JOINT_NAMES, angles, times, true], "start": forward, "t": 2.0}),
+        ];
+        let f = robot_figures(&calls, 0.0, 5.0);
+        assert!(f.in_collision > 0, "{f:?}");
+        // Rest to both arms raised straight forward and back to rest: nothing.
+        let mut raised = rest();
+        for (j, v) in [
+            (LShoulderPitch, 0.0),
+            (LShoulderRoll, 0.00873),
+            (LElbowYaw, 0.0),
+            (LElbowRoll, -0.00873),
+        ] {
+            raised[j.index()] = v;
+            raised[j.mirror().index()] = if j.mirror_flips_sign() { -v } else { v };
+        }
+        let (angles, times) = keys(&raised, 2.0);
+        let calls = vec![
+            json!({"service": "ALMotion", "method": "angleInterpolation",
+                   "args": [JOINT_NAMES, angles, times, true], "start": rest(), "t": 1.0}),
+            call(4.0, "setAngles", json!([JOINT_NAMES, rest(), 0.5])),
+        ];
+        let f = robot_figures(&calls, 0.0, 5.0);
+        assert_eq!(f.in_collision, 0, "{f:?}");
+        assert!(f.collision_checked > 100);
     }
 
     #[test]

@@ -1,6 +1,6 @@
 //! Compute micro-benchmarks: the work each node does per message, timed call by call on
 //! this host with the real implementations (the retargeter, OpenCV's hand classifier,
-//! the tract-onnx generator, the sink's time-slicer). Inputs are synthetic but shaped
+//! the tract-onnx generator, the sink's time-slicer and safety filter). Inputs are synthetic but shaped
 //! like the real ones: a person two metres in front of the sensor waving both arms, a
 //! 640x480 frame, the shipped model.
 
@@ -8,6 +8,7 @@ use std::hint::black_box;
 
 use anyhow::Context;
 use gesticulate_naoqi_sink::safety::filter_trajectory;
+use gesticulate_naoqi_sink::self_collision;
 use gesticulate_naoqi_sink::slicing::{choose_units, time_slice, SliceSettings};
 use gesticulate_naoqi_sink::timing::units_needed;
 use gesticulate_publishers::glove::{classify_hands, BgrView, GloveConfig};
@@ -24,6 +25,8 @@ const FRAME_WIDTH: u32 = 640;
 const FRAME_HEIGHT: u32 = 480;
 /// Speech length of the sink's benchmark utterance, seconds.
 const UTTERANCE_S: f32 = 5.0;
+/// Speech length of the utterance the safety filter is timed on, seconds.
+const FILTERED_UTTERANCE_S: f32 = 10.0;
 /// Candidates the sink asks for per slot (its default).
 const CANDIDATES_PER_SLOT: usize = 4;
 
@@ -239,6 +242,36 @@ pub fn run(profile: Profile) -> anyhow::Result<Vec<Compute>> {
                 &trajectory,
                 settings.speed_cap,
             ));
+            Ok(())
+        })?,
+        per_second: None,
+    });
+
+    // The safety filter's self-collision check: one pose (every checked pair of parts),
+    // over the poses of a sliced utterance; and the whole filter (limits, speed, the
+    // motion between keyframes checked for collision) on a 10 s utterance.
+    let long = choose_units(
+        &candidates,
+        units_needed(FILTERED_UTTERANCE_S, settings.pose_rate_hz) as usize,
+        &REST_POSE,
+    );
+    let long = time_slice(&REST_POSE, &long, &settings).trajectory;
+    results.push(Compute {
+        name: "sink: self-collision check, one pose".to_string(),
+        time: time_calls(calls(profile, false), |i| {
+            let pose = &long.poses[i as usize % long.poses.len()];
+            black_box(self_collision::gaps(black_box(pose)));
+            Ok(())
+        })?,
+        per_second: None,
+    });
+    results.push(Compute {
+        name: format!(
+            "sink: safety filter of a {FILTERED_UTTERANCE_S} s sliced utterance ({} keyframes)",
+            long.poses.len()
+        ),
+        time: time_calls(calls(profile, true), |_| {
+            black_box(filter_trajectory(&REST_POSE, &long, settings.speed_cap));
             Ok(())
         })?,
         per_second: None,

@@ -1,4 +1,5 @@
-//! Speech duration, time-slicing, safety filter, robot backends.
+//! Speech duration, time-slicing, safety filter (limits, speed, self-collision), robot
+//! backends.
 pub mod backend;
 pub mod cli;
 pub mod config;
@@ -9,6 +10,7 @@ pub mod node;
 pub mod persist;
 pub mod robot;
 pub mod safety;
+pub mod self_collision;
 pub mod sim;
 pub mod slicing;
 pub mod timing;

@@ -163,6 +163,9 @@ pub struct Sink {
     speaking: Option<Speaking>,
     /// Where what the sink accepted and plays is kept across restarts (none: nowhere).
     state: Option<StateFile>,
+    /// The last imitation command was changed by the self-collision check (logged when
+    /// this changes, not every command).
+    avoiding_collision: bool,
 }
 
 fn event(
@@ -217,6 +220,7 @@ impl Sink {
             retry_at_ns: 0,
             speaking: None,
             state: None,
+            avoiding_collision: false,
         }
     }
 
@@ -482,8 +486,16 @@ impl Sink {
             last_pose_ns: now_ns,
         };
         let dt = (secs(now_ns.saturating_sub(self.last_command_ns)) as f32).min(MAX_STREAM_STEP_S);
-        let (command, clamped) =
-            filter_step(&self.last_command, &pose.joints, dt, self.config.speed_cap);
+        let step = filter_step(&self.last_command, &pose.joints, dt, self.config.speed_cap);
+        let (command, clamped) = (step.command, step.changed);
+        if step.avoided_collision != self.avoiding_collision {
+            self.avoiding_collision = step.avoided_collision;
+            if step.avoided_collision {
+                tracing::info!("imitation: the pose asked for would collide with the body; stopping short or deflecting");
+            } else {
+                tracing::info!("imitation: the pose asked for is clear of the body again");
+            }
+        }
         match self.robot.set_pose(&command, self.config.speed_cap) {
             Ok(()) => {
                 self.last_command = command;
@@ -672,6 +684,7 @@ impl Sink {
             tracing::info!(
                 id,
                 clamped = filtered.clamped_total(),
+                avoided_collisions = filtered.avoided_collisions,
                 "safety filter changed values"
             );
         }
@@ -850,6 +863,7 @@ impl Sink {
         for (total, before) in refit.clamped.iter_mut().zip(&planned.clamped) {
             *total = (*total).max(*before);
         }
+        refit.avoided_collisions = refit.avoided_collisions.max(planned.avoided_collisions);
         Ok(refit)
     }
 

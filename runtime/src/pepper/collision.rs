@@ -183,38 +183,32 @@ pub fn adjacent(a: BodyPart, b: BodyPart) -> bool {
     joined(a, b) || joined(b, a)
 }
 
-/// Every shape of the body placed for `pose` (used as given), in the torso frame.
-pub fn body_shapes(pose: &[f32; PEPPER_JOINTS]) -> [(BodyPart, Shape); BODY_SHAPES] {
+/// Every part's shape in its own link's frame, with where `pose` (used as given) puts
+/// that frame in the torso frame: what a collision library takes (shapes built once,
+/// moved per pose). The torso's parts have the identity.
+pub fn body_parts(pose: &[f32; PEPPER_JOINTS]) -> [(BodyPart, Shape, Isometry3<f64>); BODY_SHAPES] {
     let head = head_frame(
         pose[PepperJoint::HeadYaw.index()] as f64,
         pose[PepperJoint::HeadPitch.index()] as f64,
     );
     let arm = |side: Side| {
         let f = arm_frames(&ArmAngles::from_pose(pose, side), side);
-        let local = |s: Shape| match side {
-            Side::Left => s,
-            Side::Right => s.mirrored(),
-        };
         [
-            (
-                BodyPart::UpperArm(side),
-                local(LEFT_UPPER_ARM).transformed(&f.bicep),
-            ),
-            (
-                BodyPart::Forearm(side),
-                local(LEFT_FOREARM).transformed(&f.forearm),
-            ),
-            (BodyPart::Hand(side), local(LEFT_HAND).transformed(&f.wrist)),
+            (BodyPart::UpperArm(side), f.bicep),
+            (BodyPart::Forearm(side), f.forearm),
+            (BodyPart::Hand(side), f.wrist),
         ]
+        .map(|(part, frame)| (part, local_shape(part), frame))
     };
     let [lu, lf, lh] = arm(Side::Left);
     let [ru, rf, rh] = arm(Side::Right);
+    let torso = |part| (part, local_shape(part), Isometry3::identity());
     [
-        (BodyPart::Chest, CHEST),
-        (BodyPart::Tablet, TABLET),
-        (BodyPart::Hips, HIPS),
-        (BodyPart::Base, BASE),
-        (BodyPart::Head, HEAD.transformed(&head)),
+        torso(BodyPart::Chest),
+        torso(BodyPart::Tablet),
+        torso(BodyPart::Hips),
+        torso(BodyPart::Base),
+        (BodyPart::Head, HEAD, head),
         lu,
         lf,
         lh,
@@ -222,6 +216,29 @@ pub fn body_shapes(pose: &[f32; PEPPER_JOINTS]) -> [(BodyPart, Shape); BODY_SHAP
         rf,
         rh,
     ]
+}
+
+/// A part's shape in its own link's frame (the torso's parts: in the torso frame).
+pub fn local_shape(part: BodyPart) -> Shape {
+    let side = |s: Shape, side: Side| match side {
+        Side::Left => s,
+        Side::Right => s.mirrored(),
+    };
+    match part {
+        BodyPart::Chest => CHEST,
+        BodyPart::Tablet => TABLET,
+        BodyPart::Hips => HIPS,
+        BodyPart::Base => BASE,
+        BodyPart::Head => HEAD,
+        BodyPart::UpperArm(s) => side(LEFT_UPPER_ARM, s),
+        BodyPart::Forearm(s) => side(LEFT_FOREARM, s),
+        BodyPart::Hand(s) => side(LEFT_HAND, s),
+    }
+}
+
+/// Every shape of the body placed for `pose` (used as given), in the torso frame.
+pub fn body_shapes(pose: &[f32; PEPPER_JOINTS]) -> [(BodyPart, Shape); BODY_SHAPES] {
+    body_parts(pose).map(|(part, shape, frame)| (part, shape.transformed(&frame)))
 }
 
 #[cfg(test)]
