@@ -286,13 +286,10 @@ pub fn first_unsafe(from: &JointPose, to: &JointPose) -> Option<f32> {
     let mut t = 0.0f32;
     while t < 1.0 {
         // The longest step no pair can close its slack (at least half the margin) in.
-        let mut step = f32::INFINITY;
-        for k in 0..PAIRS {
-            if relative[k] > 0.0 {
-                let slack = (here[k] - floor[k]).max(MARGIN_M / 2.0);
-                step = step.min(slack / relative[k]);
-            }
-        }
+        let step = (0..PAIRS)
+            .filter(|&k| relative[k] > 0.0)
+            .map(|k| (here[k] - floor[k]).max(MARGIN_M / 2.0) / relative[k])
+            .fold(f32::INFINITY, f32::min);
         t = if t + step >= 1.0 { 1.0 } else { t + step };
         here = gaps(&lerp(from, to, t));
         let closer = (0..PAIRS).any(|k| start[k] >= 0.0 && here[k] < floor[k]);
