@@ -1,4 +1,5 @@
-//! Speech duration, time-slicing, safety filter, robot backends.
+//! Speech duration, time-slicing, safety filter (limits, speed, self-collision), robot
+//! backends.
 pub mod backend;
 pub mod cli;
 pub mod config;
@@ -11,6 +12,7 @@ pub mod persist;
 pub mod readback;
 pub mod robot;
 pub mod safety;
+pub mod self_collision;
 pub mod sim;
 pub mod slicing;
 pub mod timing;
