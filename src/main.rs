@@ -20,6 +20,8 @@ enum Tool {
     Run(gesticulate_runtime::launch::RunArgs),
     /// Send a speech request to the sink.
     Say(gesticulate_naoqi_sink::cli::SayArgs),
+    /// Stop every sink of the graph (and of bridged graphs): hold, then rest, until --release.
+    Stop(gesticulate_naoqi_sink::cli::StopArgs),
     /// List the services and nodes alive.
     List(gesticulate_runtime::cli::ListArgs),
     /// Print the messages of a service, one line each.
@@ -48,6 +50,7 @@ impl Tool {
             Tool::Demo(a) => demo::demo(a, registry),
             Tool::Run(a) => gesticulate_runtime::launch::run(a, registry),
             Tool::Say(a) => gesticulate_naoqi_sink::cli::say(a),
+            Tool::Stop(a) => gesticulate_naoqi_sink::cli::stop(a),
             Tool::List(a) => gesticulate_runtime::cli::list(a),
             Tool::Echo(a) => gesticulate_runtime::cli::echo(a),
             Tool::Import(a) => gesticulate_publishers::cli::import(a),

@@ -18,6 +18,7 @@ use gesticulate_runtime::bus::Bus;
 use gesticulate_runtime::clock::monotonic_ns;
 use gesticulate_runtime::msg::Skeleton;
 use gesticulate_runtime::services::{self, Delivery};
+use gesticulate_runtime::UtteranceEnd;
 use support::{gesticulate, lines_of, wait_for_line, StopOnDrop, PATIENCE};
 
 fn free_port() -> u16 {
@@ -293,6 +294,129 @@ restart = "always"
         run_b.child().try_wait().unwrap().is_none(),
         "graph B stopped"
     );
+}
+
+/// `gesticulate stop` in graph A reaches the sink of graph B, which speaks and gestures,
+/// through the bridges that carry B's robot events to A: the utterance ends stopped and
+/// the robot rests. The stop does not come back into A, and the release crosses too.
+#[test]
+fn a_stop_in_one_graph_brings_the_other_graphs_speaking_sink_to_rest() {
+    let (a, _ga) = support::graph("brgsa");
+    let (b, _gb) = support::graph("brgsb");
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = format!("tcp/127.0.0.1:{}", free_port());
+    let model = gesticulate_generator::default_model_path();
+    let graph_a = dir.path().join("a.toml");
+    std::fs::write(
+        &graph_a,
+        format!(
+            r#"
+[[node]]
+name = "bridge"
+role = "bridge"
+args = ["--listen", "{endpoint}", "--import", "robot"]
+restart = "always"
+"#
+        ),
+    )
+    .unwrap();
+    let graph_b = dir.path().join("b.toml");
+    std::fs::write(
+        &graph_b,
+        format!(
+            r#"
+[[node]]
+name = "bridge"
+role = "bridge"
+args = ["--connect", "{endpoint}", "--export", "robot"]
+restart = "always"
+
+[[node]]
+name = "generate"
+role = "generate"
+args = ["--model", "{model}"]
+restart = "always"
+
+[[node]]
+name = "sink"
+role = "sink"
+args = ["--robot", "sim:{sim}", "--no-video", "--no-imitate"]
+restart = "always"
+"#,
+            model = model.display(),
+            sim = dir.path().join("sim").display()
+        ),
+    )
+    .unwrap();
+    let (_run_a, a_log) = run_graph(&a, &graph_a);
+    let (_run_b, b_log) = run_graph(&b, &graph_b);
+    wait_for_line(&a_log, "handshake with graph", PATIENCE);
+    wait_for_line(&b_log, "handshake with graph", PATIENCE);
+
+    let bus_b = Bus::on_graph(&b, "stop_test_b").unwrap();
+    let events_b = bus_b
+        .subscriber(&services::ROBOT, Delivery::Lossless)
+        .unwrap();
+    let mut units = Vec::new();
+    bus_b
+        .units_client()
+        .unwrap()
+        .request(1, 0, PATIENCE, &mut units)
+        .expect("graph B's generator serves units");
+    let say = StopOnDrop::new(
+        gesticulate(
+            &b,
+            &[
+                "say",
+                "--duration",
+                "20",
+                "--wait",
+                "--timeout",
+                "60",
+                "Over there.",
+            ],
+        )
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap(),
+    );
+    let id = support::wait_for_gestures(&events_b, 8);
+
+    let stopped = gesticulate(&a, &["stop"]).output().unwrap();
+    assert!(stopped.status.success(), "{stopped:?}");
+    let done = support::wait_for_done(&events_b, id);
+    assert_eq!(
+        UtteranceEnd::from_u8(done.status),
+        Some(UtteranceEnd::Stopped)
+    );
+    assert!(
+        support::wait_for_rest(&events_b).len() > 1,
+        "a move to rest"
+    );
+    wait_for_line(&b_log, "Stop from graph", PATIENCE);
+    let said = say.into_child().wait_with_output().unwrap();
+    assert!(
+        !said.status.success(),
+        "say --wait in B returned as if finished"
+    );
+
+    gesticulate(&a, &["stop", "--release"]).output().unwrap();
+    wait_for_line(&b_log, "Release from graph", PATIENCE);
+    let again = gesticulate(&b, &["say", "--duration", "1", "--wait", "again"])
+        .output()
+        .unwrap();
+    assert!(
+        again.status.success(),
+        "say after the release: {}",
+        String::from_utf8_lossy(&again.stderr)
+    );
+    // A's stop and release never came back into A.
+    let echoed: Vec<String> = a_log
+        .try_iter()
+        .filter(|l| l.contains("from graph") && l.contains("of this graph told"))
+        .collect();
+    assert!(echoed.is_empty(), "{echoed:?}");
 }
 
 #[test]

@@ -181,7 +181,8 @@ fn robot_commands_reach_echo_in_another_process() {
                 joints: gesticulate_runtime::pepper::REST_POSE,
                 clamped: 0,
                 kind: RobotEventKind::UtteranceStarted as u8,
-                _pad: [0; 3],
+                status: 0,
+                _pad: [0; 2],
             })
             .unwrap();
     });

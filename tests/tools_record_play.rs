@@ -78,7 +78,8 @@ fn write_source(path: &Path) -> usize {
             } else {
                 RobotEventKind::Command as u8
             },
-            _pad: [0; 3],
+            status: 0,
+            _pad: [0; 2],
         };
         w.write_message(services::ROBOT.name, &robot, log(3))
             .unwrap();

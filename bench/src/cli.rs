@@ -46,7 +46,7 @@ pub struct BenchArgs {
     /// Measure only this wake mode (repeatable).
     #[arg(long = "wake", value_enum)]
     pub wakes: Vec<Wake>,
-    /// Skip the compute micro-benchmarks (retarget, hands, generator, sink).
+    /// Skip the compute micro-benchmarks (retarget, hands, generator, sink, stop).
     #[arg(long)]
     pub no_compute: bool,
     /// Skip the launched graph (end to end and per hop in `launch/bench.toml`'s graph).
@@ -153,7 +153,10 @@ pub fn bench(
         Vec::new()
     } else {
         eprintln!("bench: compute");
-        crate::compute::run(profile).context("compute benchmarks")?
+        let mut rows = crate::compute::run(profile).context("compute benchmarks")?;
+        eprintln!("bench: stop");
+        rows.push(crate::stop::run(profile).context("the stop benchmark")?);
+        rows
     };
 
     let (mut end_to_end, mut end_to_end_max_rate, mut hops_in_graph) = (None, None, Vec::new());

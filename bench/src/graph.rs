@@ -112,7 +112,7 @@ pub fn hop_latency(hop: &'static str, headers: &[Header]) -> GraphHop {
 }
 
 /// A prefix no other graph of this or another bench process uses.
-fn unique_prefix() -> String {
+pub(crate) fn unique_prefix() -> String {
     static NEXT: AtomicU32 = AtomicU32::new(0);
     format!(
         "gbench{}g{}_",
@@ -122,7 +122,7 @@ fn unique_prefix() -> String {
 }
 
 /// Removes the run's output directory (the sink's command log) when the run ends.
-struct OutDir(PathBuf);
+pub(crate) struct OutDir(pub(crate) PathBuf);
 
 impl Drop for OutDir {
     fn drop(&mut self) {
@@ -397,7 +397,8 @@ mod tests {
             joints: [0.0; 14],
             clamped: 0,
             kind: kind as u8,
-            _pad: [0; 3],
+            status: 0,
+            _pad: [0; 2],
         }
     }
 

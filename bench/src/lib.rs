@@ -8,6 +8,7 @@
 //! - [`graph`]: the launched graph of `launch/bench.toml`, end to end and per hop.
 //! - [`plot`]: latency against payload size as SVG.
 //! - [`compute`]: the per-message work of the retargeter, hand classifier, generator, sink.
+//! - [`stop`]: from a notified `gesticulate stop` to the sink's first hold command.
 pub mod cli;
 pub mod compute;
 pub mod graph;
@@ -20,6 +21,7 @@ pub mod plan;
 pub mod plot;
 pub mod raw_iox;
 pub mod report;
+pub mod stop;
 pub mod zenoh_link;
 
 pub use report::{end_to_end, EndToEnd};

@@ -17,7 +17,8 @@ use zenoh::sample::Locality;
 use zenoh::{Session, Wait};
 
 use gesticulate_runtime::bus::{
-    Bus, FramePublisher, FrameSubscriber, Message, Publisher, Subscriber, Wakeable,
+    Bus, FramePublisher, FrameSubscriber, Message, Publisher, StopListener, StopOrigin, StopSignal,
+    Subscriber, Wakeable,
 };
 use gesticulate_runtime::bus::{Flow, Wake};
 use gesticulate_runtime::clock::monotonic_ns;
@@ -28,7 +29,7 @@ use gesticulate_runtime::services::{self, Delivery, Topic};
 use gesticulate_runtime::tools::{decode_jpeg, encode_jpeg};
 
 use crate::peers::{self, Drop as Dropped, GraphId, Learnt, Peers};
-use crate::plan::{hello_key, key, Bridged, Crossing, Plan};
+use crate::plan::{hello_key, key, stop_key, Bridged, Crossing, Plan};
 use crate::wire::{self, SampleHeader, Wire};
 
 /// How often the node loop looks at its threads and the link.
@@ -132,6 +133,9 @@ pub fn run(plan: &Plan, config: zenoh::Config) -> anyhow::Result<()> {
                 import(s, service)
             })?,
         );
+    }
+    if plan.carries_stop {
+        threads.push(shared.spawn("import of gesticulate/stop".into(), import_stop)?);
     }
     for &service in plan
         .exports
@@ -436,6 +440,94 @@ fn topic_export<T: Message + Wire>(
     }))
 }
 
+/// This graph's stop commands onto the link, ahead of everything else: the highest
+/// priority, express, never dropped.
+struct StopExport {
+    listener: StopListener,
+    publisher: zenoh::pubsub::Publisher<'static>,
+}
+
+impl StopExport {
+    fn new(bus: &Bus, shared: &Shared) -> anyhow::Result<StopExport> {
+        let key = stop_key(&shared.plan.namespace);
+        let publisher = shared
+            .session
+            .declare_publisher(key.clone())
+            .congestion_control(CongestionControl::Block)
+            .priority(Priority::RealTime)
+            .express(true)
+            .wait()
+            .map_err(|e| anyhow::anyhow!("cannot declare the Zenoh publisher {key}: {e}"))?;
+        Ok(StopExport {
+            listener: bus.stop_listener()?,
+            publisher,
+        })
+    }
+
+    /// Sends what was asked on this graph (a stop brought in by a bridge stays here).
+    fn forward(&self, own: GraphId) -> anyhow::Result<()> {
+        let Some(command) = self.listener.take_local() else {
+            return Ok(());
+        };
+        let bytes = wire::encode_stop(&sample_header(own, monotonic_ns()), command);
+        self.publisher
+            .put(bytes)
+            .wait()
+            .map_err(|e| anyhow::anyhow!("put on {}: {e}", self.publisher.key_expr()))?;
+        info!("{command:?} of this graph sent to the other graphs");
+        Ok(())
+    }
+}
+
+/// Stop commands of other graphs into this one: every sink here wakes on them.
+fn import_stop(shared: Shared) -> anyhow::Result<()> {
+    let bus = Bus::new("bridge-stop")?;
+    let notifier = bus.stop_notifier()?;
+    let key = stop_key(&shared.plan.namespace);
+    let sub = shared
+        .session
+        .declare_subscriber(key.clone())
+        .allowed_origin(Locality::Remote)
+        .with(FifoChannel::new(64))
+        .wait()
+        .map_err(|e| anyhow::anyhow!("cannot subscribe to {key}: {e}"))?;
+    let mut report = DropReport::new(services::STOP);
+    while !shared.stopping() {
+        let Ok(Some(sample)) = sub.recv_timeout(TICK) else {
+            report.say();
+            continue;
+        };
+        let (header, command) = match wire::decode_stop(&sample.payload().to_bytes()) {
+            Ok(v) => v,
+            Err(e) => {
+                warn!("a sample of {} is not one: {e}", services::STOP);
+                continue;
+            }
+        };
+        let admitted = shared.peers.lock().expect("peers lock").admit_stop(
+            &header,
+            command,
+            monotonic_ns(),
+            shared.plan.stale_after.as_nanos() as u64,
+        );
+        match admitted {
+            Ok(()) => {
+                let listeners = notifier.send(StopSignal {
+                    command,
+                    origin: StopOrigin::Bridged,
+                })?;
+                info!(
+                    "{command:?} from graph {:016x}: {listeners} listener(s) of this graph told",
+                    header.origin
+                );
+            }
+            Err(why) => report.count(why),
+        }
+        report.say();
+    }
+    Ok(())
+}
+
 /// The node loop: exported topics onto the link; every tick, a look at the threads.
 fn export_topics(shared: &Shared) -> anyhow::Result<()> {
     let bus = Bus::new("bridge")?;
@@ -454,11 +546,22 @@ fn export_topics(shared: &Shared) -> anyhow::Result<()> {
             Bridged::Units | Bridged::Speech => continue,
         });
     }
+    let stop = if shared.plan.carries_stop {
+        Some(StopExport::new(&bus, shared)?)
+    } else {
+        None
+    };
     let own = shared.own();
-    let sources: Vec<&dyn Wakeable> = exports.iter().map(|e| e.source()).collect();
+    let mut sources: Vec<&dyn Wakeable> = exports.iter().map(|e| e.source()).collect();
+    if let Some(s) = &stop {
+        sources.push(&s.listener);
+    }
     bus.run(&sources, Some(TICK), |wake| {
         if shared.stopping() {
             return Ok(Flow::Stop);
+        }
+        if let Some(s) = &stop {
+            s.forward(own)?;
         }
         if wake == Wake::Data {
             for export in &exports {

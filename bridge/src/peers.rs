@@ -5,6 +5,8 @@
 
 use std::collections::HashMap;
 
+use gesticulate_runtime::bus::StopCommand;
+
 use crate::wire::{Reader, SampleHeader, Wire, WireError};
 
 /// Which graph a sample comes from: its host and its shared-memory prefix, so two graphs
@@ -273,6 +275,30 @@ impl Peers {
             transit_ns,
         })
     }
+
+    /// Whether a stop command from `header`'s graph is obeyed here. Never one of our own
+    /// graph's (it went out and came back), nor one of a refused layout. A stop is safe
+    /// to obey whoever asks: it is taken before the handshake has reached its graph and
+    /// however late it comes (stopping late is still stopping). A release lets the robot
+    /// move again, so it needs an accepted peer and a fresh sample, like any sample.
+    pub fn admit_stop(
+        &self,
+        header: &SampleHeader,
+        command: StopCommand,
+        now_ns: u64,
+        stale_after_ns: u64,
+    ) -> Result<(), Drop> {
+        if header.origin == self.own {
+            return Err(Drop::Echo);
+        }
+        match command {
+            StopCommand::Stop => match self.peers.get(&header.origin) {
+                Some(Peer::Refused { .. }) => Err(Drop::RefusedPeer),
+                _ => Ok(()),
+            },
+            StopCommand::Release => self.rebase(header, now_ns, stale_after_ns).map(|_| ()),
+        }
+    }
 }
 
 #[cfg(test)]
@@ -366,6 +392,45 @@ mod tests {
         assert_eq!(
             peers.rebase(&h, 5_000, 1_000),
             Err(Drop::Stale { transit_ns: 3_000 })
+        );
+    }
+
+    #[test]
+    fn a_stop_is_taken_from_anyone_else_a_release_only_fresh_from_a_peer() {
+        let mut peers = Peers::new(1, LAYOUT);
+        let mut h = SampleHeader {
+            origin: 1,
+            sent_ns: 100,
+            age_ns: 0,
+        };
+        for command in [StopCommand::Stop, StopCommand::Release] {
+            assert_eq!(peers.admit_stop(&h, command, 100, 1_000), Err(Drop::Echo));
+        }
+        h.origin = 3;
+        assert_eq!(peers.admit_stop(&h, StopCommand::Stop, 100, 1_000), Ok(()));
+        assert_eq!(
+            peers.admit_stop(&h, StopCommand::Release, 100, 1_000),
+            Err(Drop::UnknownPeer)
+        );
+        peers.learn(100, &reply(3, LAYOUT, 100), 100);
+        assert_eq!(
+            peers.admit_stop(&h, StopCommand::Release, 200, 1_000),
+            Ok(())
+        );
+        assert_eq!(
+            peers.admit_stop(&h, StopCommand::Release, 90_000, 1_000),
+            Err(Drop::Stale { transit_ns: 89_900 })
+        );
+        assert_eq!(
+            peers.admit_stop(&h, StopCommand::Stop, 90_000, 1_000),
+            Ok(()),
+            "a late stop still stops"
+        );
+        h.origin = 4;
+        peers.learn(100, &reply(4, LAYOUT + 1, 100), 100);
+        assert_eq!(
+            peers.admit_stop(&h, StopCommand::Stop, 100, 1_000),
+            Err(Drop::RefusedPeer)
         );
     }
 

@@ -182,6 +182,9 @@ pub struct Plan {
     pub stale_after: Duration,
     /// How long a request crossing the link waits for its remote server.
     pub request_timeout: Duration,
+    /// `gesticulate/stop` crosses both ways: whenever robot events do (one side runs the
+    /// robot), so a stop on either host stops every sink of both graphs.
+    pub carries_stop: bool,
 }
 
 /// Quality of camera frames on a link that leaves this host, unless told otherwise.
@@ -210,6 +213,11 @@ fn valid_namespace(ns: &str) -> bool {
 /// The Zenoh key of `service` in `namespace`: `<namespace>/<service>`.
 pub fn key(namespace: &str, service: Bridged) -> String {
     format!("{namespace}/{}", service.name())
+}
+
+/// The Zenoh key of `gesticulate/stop` in `namespace`.
+pub fn stop_key(namespace: &str) -> String {
+    format!("{namespace}/{}", services::STOP)
 }
 
 /// Where the bridges of `namespace` answer the handshake, one key per graph.
@@ -273,7 +281,9 @@ pub fn plan(request: &Request, security: ZenohSecurity) -> Result<Plan, PlanErro
         0 => Err(PlanError::ZeroDuration { what }),
         ms => Ok(Duration::from_millis(ms)),
     };
+    let carries_stop = exports.contains(&Bridged::Robot) || imports.contains(&Bridged::Robot);
     Ok(Plan {
+        carries_stop,
         exports,
         imports,
         namespace: request.namespace.clone(),
@@ -334,6 +344,11 @@ mod tests {
         .unwrap();
         assert_eq!(p.exports, [Bridged::Skeleton, Bridged::Pose]);
         assert_eq!(p.camera_jpeg, None);
+        assert!(!p.carries_stop, "no robot events, no stop");
+        for (export, import) in [(&["robot"][..], &[][..]), (&[], &["robot"])] {
+            let p = plan(&request(export, import), ZenohSecurity::default()).unwrap();
+            assert!(p.carries_stop, "the stop goes with robot events");
+        }
         assert_eq!(
             plan(&request(&[], &[]), ZenohSecurity::default()),
             Err(PlanError::Nothing)

@@ -8,14 +8,16 @@
 //! fields) turns a changed message into a build error here, and into a new
 //! [`layout_fingerprint`] that the handshake compares.
 
+use gesticulate_runtime::bus::StopCommand;
 use gesticulate_runtime::msg::{
     CameraHeader, HandObservation, Hands, Header, Intrinsics, Pose, RobotCommand, Skeleton,
     SpeechRequest, SpeechResponse, Unit, UnitsRequest,
 };
 
 /// Bumped by hand when the encoding itself changes (not the messages: their sizes are
-/// in the fingerprint already).
-const WIRE_FORMAT: u32 = 1;
+/// in the fingerprint already). 2: robot events carry how an utterance ended, and the
+/// stop crosses ([`encode_stop`]).
+const WIRE_FORMAT: u32 = 2;
 
 /// What went wrong reading bytes from the link.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -32,6 +34,8 @@ pub enum WireError {
         len: usize,
         max: usize,
     },
+    #[error("{what}: unknown value {value}")]
+    Unknown { what: &'static str, value: u8 },
 }
 
 /// Reads fields front to back; running past the end is a [`WireError::Length`].
@@ -158,6 +162,7 @@ wire_struct!(RobotCommand {
     joints,
     clamped,
     kind,
+    status,
     _pad,
 });
 wire_struct!(UnitsRequest { count, _pad, seed });
@@ -284,6 +289,31 @@ pub fn decode_sample<'a, T: Wire>(
     }
 }
 
+/// A stop command's byte on the link.
+const STOP: u8 = 1;
+const RELEASE: u8 = 2;
+
+/// A stop command on the link: the sample header (its origin and age), then one byte.
+pub fn encode_stop(header: &SampleHeader, command: StopCommand) -> Vec<u8> {
+    let byte = match command {
+        StopCommand::Stop => STOP,
+        StopCommand::Release => RELEASE,
+    };
+    encode_sample(header, &byte, &[])
+}
+
+/// Reads a stop command; anything but a stop or a release is refused whole.
+pub fn decode_stop(bytes: &[u8]) -> Result<(SampleHeader, StopCommand), WireError> {
+    let what = "gesticulate/stop";
+    let (header, byte, _) = decode_sample::<u8>(what, bytes, false)?;
+    let command = match byte {
+        STOP => StopCommand::Stop,
+        RELEASE => StopCommand::Release,
+        value => return Err(WireError::Unknown { what, value }),
+    };
+    Ok((header, command))
+}
+
 fn fnv1a(hash: u64, bytes: &[u8]) -> u64 {
     bytes.iter().fold(hash, |h, &b| {
         (h ^ u64::from(b)).wrapping_mul(0x0000_0100_0000_01b3)
@@ -390,6 +420,32 @@ mod tests {
         let (_, back, pixels): (_, CameraHeader, _) =
             decode_sample("camera", &bytes, true).unwrap();
         assert_eq!((back, pixels), (frame, &[1u8, 2, 3, 4, 5, 6][..]));
+    }
+
+    #[test]
+    fn stop_commands_cross_and_nothing_else_reads_as_one() {
+        let h = SampleHeader {
+            origin: 3,
+            sent_ns: 10,
+            age_ns: 0,
+        };
+        for command in [StopCommand::Stop, StopCommand::Release] {
+            assert_eq!(
+                decode_stop(&encode_stop(&h, command)).unwrap(),
+                (h, command)
+            );
+        }
+        let mut bytes = encode_stop(&h, StopCommand::Stop);
+        *bytes.last_mut().unwrap() = 7;
+        let e = decode_stop(&bytes).unwrap_err().to_string();
+        assert!(e.contains("gesticulate/stop") && e.contains('7'), "{e}");
+        assert!(decode_stop(&bytes[..SAMPLE_HEADER_BYTES]).is_err());
+        let r = RobotCommand {
+            kind: 2,
+            status: 1,
+            ..Default::default()
+        };
+        assert_eq!(decode::<RobotCommand>("robot", &encode(&r)).unwrap(), r);
     }
 
     #[test]

@@ -1,5 +1,5 @@
 //! The sink's command line (its flags and `[sink]` section; the binary's sink role runs
-//! [`crate::node::run`] with them) and `say`.
+//! [`crate::node::run`] with them), `say` and `stop`.
 
 use std::path::PathBuf;
 use std::time::Duration;
@@ -107,7 +107,7 @@ pub struct SayArgs {
 pub fn say(args: SayArgs) -> anyhow::Result<()> {
     use gesticulate_runtime::bus::Bus;
     use gesticulate_runtime::services::{self, Delivery};
-    use gesticulate_runtime::{RobotEventKind, SpeechRequest};
+    use gesticulate_runtime::{RobotEventKind, SpeechRequest, UtteranceEnd};
 
     if let Some(d) = args.duration {
         if !(d.is_finite() && d > 0.0) {
@@ -161,11 +161,60 @@ pub fn say(args: SayArgs) -> anyhow::Result<()> {
         }
         if let Some(m) = events.next_timeout(left.min(Duration::from_millis(200)))? {
             if m.utterance_id == response.id && m.kind == RobotEventKind::UtteranceDone as u8 {
+                if UtteranceEnd::from_u8(m.status) == Some(UtteranceEnd::Stopped) {
+                    bail!(
+                        "utterance {} was stopped (`gesticulate stop`) before it finished",
+                        response.id
+                    );
+                }
                 tracing::info!(id = response.id, "done");
                 return Ok(());
             }
         }
     }
+}
+
+/// Arguments of `gesticulate stop`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct StopArgs {
+    /// Let the robot move again after a stop (speech requests and imitation are taken
+    /// again; the robot waits at rest until then).
+    #[arg(long)]
+    pub release: bool,
+}
+
+/// Runs `gesticulate stop`: every sink of the graph (and, through its bridges, of the
+/// graphs bridged to it) holds, then goes to rest, and stays stopped until
+/// `gesticulate stop --release`.
+pub fn stop(args: StopArgs) -> anyhow::Result<()> {
+    use gesticulate_runtime::bus::{
+        list_nodes, Bus, StopCommand, StopOrigin, StopSignal, PREFIX_ENV,
+    };
+
+    let graph = match std::env::var(PREFIX_ENV) {
+        Ok(prefix) => format!("graph `{prefix}`"),
+        Err(_) => format!("the default graph (no {PREFIX_ENV})"),
+    };
+    if !list_nodes()?.iter().any(|n| n.alive) {
+        bail!("no node of {graph} is running: there is no sink to stop");
+    }
+    let command = if args.release {
+        StopCommand::Release
+    } else {
+        StopCommand::Stop
+    };
+    let bus = Bus::new(&format!("stop_{}", std::process::id()))?;
+    let listeners = bus.stop_notifier()?.send(StopSignal {
+        command,
+        origin: StopOrigin::Local,
+    })?;
+    let what = if args.release { "release" } else { "stop" };
+    if listeners == 0 {
+        println!("{what} sent; no sink or bridge of {graph} listens, so nothing was stopped");
+    } else {
+        println!("{what} sent to {listeners} sink(s) and bridge(s) of {graph}");
+    }
+    Ok(())
 }
 
 #[cfg(test)]

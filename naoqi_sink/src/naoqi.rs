@@ -654,6 +654,19 @@ impl Robot for NaoqiRobot {
         Ok(())
     }
 
+    fn stop_speech(&mut self) -> Result<(), RobotError> {
+        if self.dry_run {
+            tracing::info!("dry run: would send ALTextToSpeech.stopAll()");
+            self.dry_speech.stop(self.now_ns);
+            return Ok(());
+        }
+        self.call(Svc::Speech, "stopAll", Some("()"), &[], CALL_TIMEOUT)?;
+        // `say` returns once stopped: the pending call and an adopted speech are over.
+        self.speech = None;
+        self.adopted_speech = None;
+        Ok(())
+    }
+
     fn tick(&mut self, now_ns: u64) -> Result<(), RobotError> {
         self.now_ns = now_ns;
         if let Some(result) = self.motion.as_ref().and_then(PendingCall::poll) {

@@ -25,14 +25,21 @@
 //!   utterance in progress from where the robot is (the rest of its plan, filtered from
 //!   the robot's pose) while the robot still speaks, then ends it with its done event; an
 //!   utterance already over gets its done event at once.
+//! - Stop (`gesticulate stop`, [`Sink::stop`]): the robot holds at once (motion, then
+//!   speech, stopped on the robot), the utterance in progress and those waiting end with
+//!   done events that say stopped, and the robot goes to rest at `rest_speed` through the
+//!   filter. Then nothing moves it (speech requests are refused, poses ignored) until a
+//!   release (`gesticulate stop --release`). Latched in the state file: a sink restarted
+//!   after a stop, or started on a graph stopped before, stays stopped.
 
 use std::collections::VecDeque;
 use std::path::Path;
 use std::time::Duration;
 
+use gesticulate_runtime::bus::StopCommand;
 use gesticulate_runtime::pepper::REST_POSE;
 use gesticulate_runtime::{
-    Header, Pose, RobotCommand, RobotEventKind, SpeechRequest, SpeechResponse, Unit,
+    Header, Pose, RobotCommand, RobotEventKind, SpeechRequest, SpeechResponse, Unit, UtteranceEnd,
 };
 
 use crate::config::SinkConfig;
@@ -54,6 +61,9 @@ const AT_REST: f32 = 1e-3;
 const SPEECH_GRACE_S: f64 = 30.0;
 /// Gestures left when speech ends, below which they are played out rather than trimmed.
 const TRIM_MIN_S: f64 = 0.5;
+/// Why a speech request is refused while stopped (at most `MAX_REASON` bytes).
+pub const STOPPED_REASON: &str =
+    "stopped by `gesticulate stop`; `gesticulate stop --release` lets it move";
 /// Seconds between attempts to reach a robot that failed.
 const RETRY_S: f64 = 1.0;
 /// How long before the fade into rest the sink decides whether to extend: one 20 ms
@@ -78,6 +88,10 @@ impl Outbox for Vec<RobotCommand> {
 /// The generator: `(count, seed)` to `count` units.
 pub trait UnitsSource {
     fn units(&mut self, count: u32, seed: u64) -> anyhow::Result<Vec<Unit>>;
+    /// A stop is waiting to be obeyed: planning gives up rather than start anything.
+    fn interrupted(&self) -> bool {
+        false
+    }
 }
 
 impl<F: FnMut(u32, u64) -> anyhow::Result<Vec<Unit>>> UnitsSource for F {
@@ -163,6 +177,8 @@ pub struct Sink {
     speaking: Option<Speaking>,
     /// Where what the sink accepted and plays is kept across restarts (none: nowhere).
     state: Option<StateFile>,
+    /// Stopped by `gesticulate stop` and not released: nothing moves the robot.
+    stopped: bool,
 }
 
 fn event(
@@ -184,7 +200,8 @@ fn event(
         joints,
         clamped,
         kind: kind as u8,
-        _pad: [0; 3],
+        status: 0,
+        _pad: [0; 2],
     }
 }
 
@@ -217,6 +234,7 @@ impl Sink {
             retry_at_ns: 0,
             speaking: None,
             state: None,
+            stopped: false,
         }
     }
 
@@ -235,6 +253,7 @@ impl Sink {
             Default::default()
         });
         self.state = Some(state);
+        let stopped = saved.stopped;
         let ids = saved
             .queue
             .iter()
@@ -254,6 +273,22 @@ impl Sink {
             units: q.units,
             capture_ns: q.capture_ns,
         }));
+        if stopped {
+            tracing::warn!(
+                "this graph's sink was stopped (`gesticulate stop`) and not released: it stays stopped"
+            );
+            if let Some(u) = saved.playing {
+                self.speaking = Some(Speaking {
+                    id: u.id,
+                    text: u.text,
+                    capture_ns: u.capture_ns,
+                    started_ns: u.started_ns,
+                    speech_end_ns: u.speech_end_ns,
+                });
+            }
+            // Whatever the dead sink left moving or speaking is stopped again.
+            return self.stop(now_ns, out);
+        }
         if let Some(u) = saved.playing {
             self.resume(u, saved.boot_id == boot_id(), now_ns, out);
         }
@@ -374,9 +409,10 @@ impl Sink {
                 capture_ns: q.capture_ns,
             })
             .collect();
-        let next_id = self.next_id;
+        let (next_id, stopped) = (self.next_id, self.stopped);
         if let Err(e) = state.update(|s| {
             s.next_id = next_id;
+            s.stopped = stopped;
             s.playing = playing;
             s.queue = queue;
         }) {
@@ -394,15 +430,30 @@ impl Sink {
         now_ns: u64,
         out: &mut dyn Outbox,
     ) {
-        out.publish(event(
+        self.utterance_ended(id, capture_ns, pose, now_ns, UtteranceEnd::Finished, out);
+    }
+
+    /// [`Sink::utterance_done`] with how the utterance ended.
+    fn utterance_ended(
+        &mut self,
+        id: u64,
+        capture_ns: u64,
+        pose: JointPose,
+        now_ns: u64,
+        end: UtteranceEnd,
+        out: &mut dyn Outbox,
+    ) {
+        let mut done = event(
             RobotEventKind::UtteranceDone,
             id,
             pose,
             capture_ns,
             now_ns,
             0,
-        ));
-        tracing::info!(id, "utterance done");
+        );
+        done.status = end as u8;
+        out.publish(done);
+        tracing::info!(id, ?end, "utterance done");
         if self.playing.as_ref().is_some_and(|p| p.id == id) {
             self.playing = None;
         }
@@ -421,6 +472,63 @@ impl Sink {
         !self.queue.is_empty() || self.playing.as_ref().is_some_and(|p| p.id != 0)
     }
 
+    /// Whether a stop holds the robot (until [`Sink::release`]).
+    pub fn stopped(&self) -> bool {
+        self.stopped
+    }
+
+    /// Obeys a command of `gesticulate/stop`.
+    pub fn on_stop(&mut self, command: StopCommand, now_ns: u64, out: &mut dyn Outbox) {
+        match command {
+            StopCommand::Stop => self.stop(now_ns, out),
+            StopCommand::Release => self.release(),
+        }
+    }
+
+    /// `gesticulate stop`: hold at once (the robot's motion, then its speech, stopped),
+    /// end the utterance in progress and those waiting (done events that say stopped),
+    /// go to rest at `rest_speed` through the filter, and move for nothing else until
+    /// [`Sink::release`]. A stop while stopped holds and rests again.
+    pub fn stop(&mut self, now_ns: u64, out: &mut dyn Outbox) {
+        let held = self.robot.stop_motion();
+        let silenced = self.robot.stop_speech();
+        self.stopped = true;
+        tracing::warn!(
+            "stopped: holding, then going to rest; `gesticulate stop --release` lets the robot move again"
+        );
+        let pose = self.last_command;
+        let stopped = UtteranceEnd::Stopped;
+        if let Some(p) = self.playing.take() {
+            if p.id != 0 {
+                self.utterance_ended(p.id, p.capture_ns, pose, now_ns, stopped, out);
+            }
+        }
+        if let Some(s) = self.speaking.take() {
+            self.utterance_ended(s.id, s.capture_ns, pose, now_ns, stopped, out);
+        }
+        while let Some(q) = self.queue.pop_front() {
+            self.utterance_ended(q.id, q.capture_ns, pose, now_ns, stopped, out);
+        }
+        self.mode = Mode::Idle;
+        self.persist();
+        if let Err(e) = held.and(silenced) {
+            // Held and rested once the robot answers again.
+            return self.robot_failed(e, now_ns, out);
+        }
+        self.go_to_rest(now_ns, out);
+    }
+
+    /// Lets the robot move again after a stop: speech requests are taken and imitation
+    /// follows the next pose (the robot waits at rest until then).
+    pub fn release(&mut self) {
+        if !self.stopped {
+            return;
+        }
+        self.stopped = false;
+        self.persist();
+        tracing::info!("released: the robot may move again");
+    }
+
     /// Whether the sink is streaming poses to the robot.
     pub fn imitating(&self) -> bool {
         matches!(self.mode, Mode::Imitating { .. }) && self.playing.is_none()
@@ -428,6 +536,9 @@ impl Sink {
 
     /// Answers a speech request: accepted with id, duration and units, or refused.
     pub fn accept(&mut self, request: &SpeechRequest, now_ns: u64) -> SpeechResponse {
+        if self.stopped {
+            return SpeechResponse::refused(STOPPED_REASON);
+        }
         let text = request.text().trim();
         if text.is_empty() {
             return SpeechResponse::refused("the text is empty");
@@ -471,7 +582,7 @@ impl Sink {
 
     /// A retargeted pose arrived: streamed to the robot when nothing else plays.
     pub fn on_pose(&mut self, pose: &Pose, now_ns: u64, out: &mut dyn Outbox) {
-        if !self.config.imitate || self.busy() || now_ns < self.retry_at_ns {
+        if !self.config.imitate || self.stopped || self.busy() || now_ns < self.retry_at_ns {
             return;
         }
         // The person is back: a move to rest gives way to imitation.
@@ -649,6 +760,9 @@ impl Sink {
         let wanted = units as usize * self.config.candidates as usize;
         let mut candidates = Vec::with_capacity(wanted);
         for (k, count) in unit_requests(wanted as u32).into_iter().enumerate() {
+            if source.interrupted() {
+                return None;
+            }
             let seed = self
                 .seed_base
                 .wrapping_add(id.wrapping_mul(1 << 20))
@@ -715,6 +829,8 @@ impl Sink {
         };
         let (filtered, gesture_poses) = match self.plan(&start, q.units, q.id, 0, source) {
             Some(planned) => planned,
+            // A stop came while planning: the utterance waits, and the stop ends it.
+            None if source.interrupted() => return self.queue.push_front(q),
             None => {
                 tracing::warn!(id = q.id, "speaking without gestures");
                 let rest =
@@ -945,6 +1061,7 @@ impl Sink {
 struct BusUnits<'a> {
     client: &'a gesticulate_runtime::bus::UnitsClient,
     timeout: Duration,
+    stop: &'a gesticulate_runtime::bus::StopListener,
 }
 
 impl UnitsSource for BusUnits<'_> {
@@ -952,6 +1069,23 @@ impl UnitsSource for BusUnits<'_> {
         let mut out = Vec::with_capacity(count as usize);
         self.client.request(count, seed, self.timeout, &mut out)?;
         Ok(out)
+    }
+
+    fn interrupted(&self) -> bool {
+        self.stop.asked()
+    }
+}
+
+/// Obeys what `gesticulate/stop` asked since the last look, if anything: the sink
+/// node's first act on every wake-up (and `gesticulate bench`'s stop row's).
+pub fn obey_stop(
+    stop: &gesticulate_runtime::bus::StopListener,
+    sink: &mut Sink,
+    now_ns: u64,
+    out: &mut dyn Outbox,
+) {
+    if let Some(command) = stop.take() {
+        sink.on_stop(command, now_ns, out);
     }
 }
 
@@ -982,6 +1116,7 @@ pub fn run(config: SinkConfig, url: &crate::backend::RobotUrl) -> anyhow::Result
     bus.sleep(Duration::ZERO);
     // The ports first: a failure there (a service a crashed node left half made) ends
     // the sink before it has changed anything on the robot.
+    let stop = bus.stop_listener()?;
     let speech = bus.speech_server()?;
     let units = bus.units_client()?;
     let poses = bus.subscriber(&services::POSE, Delivery::Newest)?;
@@ -1027,13 +1162,15 @@ pub fn run(config: SinkConfig, url: &crate::backend::RobotUrl) -> anyhow::Result
     tracing::info!("sink ready: serving gesticulate/speech");
 
     let stopped = bus.run(
-        &[&speech, &poses],
+        &[&stop, &speech, &poses],
         Some(Duration::from_millis(20)),
         |wake| {
             let now = clock.now_ns();
             let mut out = BusOutbox {
                 publisher: &mut publisher,
             };
+            // Before anything else of this wake-up: nothing moves after a stop.
+            obey_stop(&stop, &mut sink, now, &mut out);
             speech.serve_pending(|request| sink.accept(request, now))?;
             if let Some(pose) = poses.latest()? {
                 sink.on_pose(&pose, now, &mut out);
@@ -1047,8 +1184,11 @@ pub fn run(config: SinkConfig, url: &crate::backend::RobotUrl) -> anyhow::Result
                 let mut source = BusUnits {
                     client: &units,
                     timeout: units_timeout,
+                    stop: &stop,
                 };
                 sink.tick(now, &mut source, &mut out);
+                // A stop that came while the tick waited for the generator.
+                obey_stop(&stop, &mut sink, clock.now_ns(), &mut out);
             }
             Ok(Flow::Continue)
         },
@@ -1142,6 +1282,11 @@ mod tests {
         }
         fn stop_motion(&mut self) -> Result<(), RobotError> {
             self.inner.stop_motion()
+        }
+        fn stop_speech(&mut self) -> Result<(), RobotError> {
+            self.started_ns.get_or_insert(self.now_ns);
+            self.speech_s = 0.0;
+            self.inner.stop_speech()
         }
         fn tick(&mut self, now_ns: u64) -> Result<(), RobotError> {
             self.now_ns = now_ns;
@@ -1554,6 +1699,147 @@ mod tests {
             .map(|m| m.utterance_id)
             .collect();
         assert_eq!(started, vec![2], "the first resumed, the second started");
+    }
+
+    fn done_statuses(out: &[RobotCommand]) -> Vec<(u64, Option<UtteranceEnd>)> {
+        out.iter()
+            .filter(|m| m.kind == RobotEventKind::UtteranceDone as u8)
+            .map(|m| (m.utterance_id, UtteranceEnd::from_u8(m.status)))
+            .collect()
+    }
+
+    /// A pose with the right arm raised, as a person imitated.
+    fn raised_arm() -> Pose {
+        let mut pose = Pose {
+            joints: REST_POSE,
+            ..Default::default()
+        };
+        pose.joints[PepperJoint::RShoulderPitch.index()] = 0.3;
+        pose
+    }
+
+    #[test]
+    fn a_stop_ends_every_utterance_rests_and_holds_off_until_released() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut sink = sink_with_log(dir.path(), SinkConfig::default());
+        sink.accept(&request("first", Some(5.0)), 0);
+        sink.accept(&request("second", Some(5.0)), 0);
+        let mut out = Vec::new();
+        let t = run_for(&mut sink, 0, 1.0, &mut out);
+        assert!(sink.robot().current_pose().map(|p| !at_rest(&p)).unwrap());
+        let before = out.len();
+        sink.on_stop(StopCommand::Stop, t, &mut out);
+        assert!(sink.stopped());
+        assert!(sink.robot().speech_done().unwrap(), "the speech is cut");
+        let stopped = Some(UtteranceEnd::Stopped);
+        assert_eq!(done_statuses(&out), vec![(1, stopped), (2, stopped)]);
+        // Refused and ignored while stopped; the robot goes to rest meanwhile.
+        let refused = sink.accept(&request("third", Some(1.0)), t);
+        assert_eq!(refused.accepted, 0);
+        assert!(refused.reason().contains("gesticulate stop --release"));
+        let t = run_for(&mut sink, t, 0.5, &mut out);
+        sink.on_pose(&raised_arm(), t, &mut out);
+        assert!(!sink.imitating(), "no imitation while stopped");
+        let t = run_for(&mut sink, t, 8.0, &mut out);
+        let rest_moves: Vec<&RobotCommand> = out[before..]
+            .iter()
+            .filter(|m| m.kind == RobotEventKind::Command as u8)
+            .collect();
+        assert!(rest_moves.len() > 2, "a move to rest, not a jump");
+        assert!(rest_moves.iter().all(|m| m.utterance_id == 0));
+        assert_eq!(rest_moves.last().unwrap().joints, REST_POSE);
+        for w in rest_moves.windows(2) {
+            let dt = secs(w[1].send_ns - w[0].send_ns) as f32;
+            for j in 0..REST_POSE.len() {
+                let step = (w[1].joints[j] - w[0].joints[j]).abs();
+                let limit = PepperJoint::ALL[j].limit().max_velocity * sink.config.rest_speed;
+                assert!(
+                    step <= limit * dt * 1.001 + 1e-6,
+                    "joint {j}: {step} in {dt} s"
+                );
+            }
+        }
+        // Released: speech and imitation are taken again.
+        sink.on_stop(StopCommand::Release, t, &mut out);
+        assert!(!sink.stopped());
+        let r = sink.accept(&request("again", Some(1.0)), t);
+        assert_eq!((r.accepted, r.id), (1, 3));
+        run_for(&mut sink, t, 4.0, &mut out);
+        assert_eq!(
+            done_statuses(&out).last(),
+            Some(&(3, Some(UtteranceEnd::Finished)))
+        );
+    }
+
+    #[test]
+    fn a_stop_while_imitating_ends_the_imitation_at_rest() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut sink = sink_with_log(dir.path(), SinkConfig::default());
+        let mut out = Vec::new();
+        let mut t = 0;
+        for _ in 0..40 {
+            t += 20_000_000;
+            sink.on_pose(&raised_arm(), t, &mut out);
+            sink.tick(t, &mut beat_units, &mut out);
+        }
+        assert!(sink.imitating());
+        sink.on_stop(StopCommand::Stop, t, &mut out);
+        assert!(!sink.imitating());
+        assert!(done_statuses(&out).is_empty(), "no utterance to end");
+        for _ in 0..300 {
+            t += 20_000_000;
+            sink.on_pose(&raised_arm(), t, &mut out);
+            sink.tick(t, &mut beat_units, &mut out);
+        }
+        assert_eq!(
+            out.last().unwrap().joints,
+            REST_POSE,
+            "at rest, not imitating"
+        );
+    }
+
+    #[test]
+    fn a_sink_restarted_after_a_stop_stays_stopped_until_released() {
+        let dir = tempfile::tempdir().unwrap();
+        let state = StateFile::at(dir.path().join("sink.json"));
+        let mut out = Vec::new();
+        let mut first = recovering_sink(dir.path(), &state, 0, &mut out);
+        first.accept(&request("one", Some(3.0)), 0);
+        let t = run_for(&mut first, 0, 0.5, &mut out);
+        first.stop(t, &mut out);
+        assert!(state.load().unwrap().stopped, "the stop is kept");
+        // Killed: a new sink takes over, stopped.
+        drop(first);
+        let mut out = Vec::new();
+        let mut second = recovering_sink(dir.path(), &state, t, &mut out);
+        assert!(second.stopped());
+        assert_eq!(second.accept(&request("two", Some(1.0)), t).accepted, 0);
+        second.release();
+        assert!(!state.load().unwrap().stopped);
+        assert_eq!(second.accept(&request("two", Some(1.0)), t).id, 2);
+        assert!(!second.stopped());
+    }
+
+    #[test]
+    fn a_stop_that_comes_while_planning_leaves_the_utterance_to_the_stop() {
+        struct Interrupted;
+        impl UnitsSource for Interrupted {
+            fn units(&mut self, count: u32, seed: u64) -> anyhow::Result<Vec<Unit>> {
+                beat_units(count, seed)
+            }
+            fn interrupted(&self) -> bool {
+                true
+            }
+        }
+        let dir = tempfile::tempdir().unwrap();
+        let mut sink = sink_with_log(dir.path(), SinkConfig::default());
+        sink.accept(&request("hello", Some(1.0)), 0);
+        let mut out = Vec::new();
+        sink.tick(20_000_000, &mut Interrupted, &mut out);
+        assert!(out.is_empty(), "nothing started: {out:?}");
+        assert!(sink.robot().speech_done().unwrap(), "no speech started");
+        sink.stop(20_000_000, &mut out);
+        assert_eq!(done_statuses(&out), vec![(1, Some(UtteranceEnd::Stopped))]);
     }
 
     #[test]

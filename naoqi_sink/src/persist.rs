@@ -12,7 +12,10 @@
 //!   trajectory the robot carries out and when it started), so that a restarted sink
 //!   resumes its gestures from where the robot is and ends it with its done event;
 //! - the utterances accepted and waiting, and the next utterance id, so that ids go on
-//!   across restarts (a `say --wait` for utterance 3 is never answered by another 3).
+//!   across restarts (a `say --wait` for utterance 3 is never answered by another 3);
+//! - whether `gesticulate stop` stopped the sink and no release came since: an emergency
+//!   stop is latched, so a sink restarted after one (or the graph run again) stays
+//!   stopped, whatever the boot, until `gesticulate stop --release`.
 //!
 //! Times are `CLOCK_MONOTONIC` nanoseconds, the sink's own clock: the same in every
 //! process of the host, and never stepped when the wall clock is set (NTP, a person, the
@@ -104,12 +107,17 @@ pub struct SinkState {
     pub robot_originals: Option<RobotOriginals>,
     pub playing: Option<SavedUtterance>,
     pub queue: Vec<SavedQueued>,
+    /// Stopped by `gesticulate stop` and not released: a sink started now stays stopped.
+    pub stopped: bool,
 }
 
 impl SinkState {
     /// Nothing worth keeping: the file can go.
     pub fn is_empty(&self) -> bool {
-        self.robot_originals.is_none() && self.playing.is_none() && self.queue.is_empty()
+        self.robot_originals.is_none()
+            && self.playing.is_none()
+            && self.queue.is_empty()
+            && !self.stopped
     }
 }
 

@@ -47,6 +47,11 @@ impl SimulatedSpeech {
         now_ns >= self.until_ns
     }
 
+    /// The speech is cut off at `now_ns`.
+    pub fn stop(&mut self, now_ns: u64) {
+        self.until_ns = self.until_ns.min(now_ns);
+    }
+
     /// When the speech ends.
     pub fn until_ns(&self) -> u64 {
         self.until_ns
@@ -99,6 +104,9 @@ pub trait Robot {
     fn resume_speech(&mut self, expected_end_ns: u64) -> Result<(), RobotError>;
     /// Stops the trajectory in progress (the robot holds where it is).
     fn stop_motion(&mut self) -> Result<(), RobotError>;
+    /// Stops the speech in progress (`gesticulate stop`): [`Robot::speech_done`] is
+    /// true from then on.
+    fn stop_speech(&mut self) -> Result<(), RobotError>;
     /// Advances backends that simulate or log; `now_ns` is the sink's clock.
     fn tick(&mut self, now_ns: u64) -> Result<(), RobotError> {
         let _ = now_ns;

@@ -412,6 +412,13 @@ impl Robot for SimRobot {
         Ok(())
     }
 
+    /// The simulated voice falls silent now (`sim_speech.csv` keeps the sentence's row
+    /// as it was started).
+    fn stop_speech(&mut self) -> Result<(), RobotError> {
+        self.speech.stop(self.now());
+        Ok(())
+    }
+
     /// Simulates every 20 ms cycle up to `now_ns` (the first tick starts the clock).
     fn tick(&mut self, now_ns: u64) -> Result<(), RobotError> {
         let Some(mut sim) = self.sim_ns else {
@@ -537,6 +544,12 @@ impl Robot for LogRobot {
     fn stop_motion(&mut self) -> Result<(), RobotError> {
         let here = self.follower.wanted_at(self.now_ns).0;
         self.follower.stop(here);
+        Ok(())
+    }
+
+    fn stop_speech(&mut self) -> Result<(), RobotError> {
+        tracing::info!("log: speech stopped");
+        self.speech.stop(self.now_ns);
         Ok(())
     }
 

@@ -423,6 +423,26 @@ impl RobotEventKind {
     }
 }
 
+/// How an utterance ended: the `status` of its `UtteranceDone` event.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[repr(u8)]
+pub enum UtteranceEnd {
+    /// Spoken and gestured to its end (or ended by the sink's exit or a robot error).
+    Finished = 0,
+    /// Cut short by `gesticulate stop`: the robot held and went to rest.
+    Stopped = 1,
+}
+
+impl UtteranceEnd {
+    pub fn from_u8(v: u8) -> Option<Self> {
+        match v {
+            0 => Some(Self::Finished),
+            1 => Some(Self::Stopped),
+            _ => None,
+        }
+    }
+}
+
 /// A joint command actually sent to the robot, or an utterance event.
 #[derive(Debug, Clone, Copy, PartialEq, Default, ZeroCopySend)]
 #[type_name("gesticulate::RobotCommand")]
@@ -438,7 +458,9 @@ pub struct RobotCommand {
     pub clamped: u32,
     /// A [`RobotEventKind`] as u8.
     pub kind: u8,
-    pub _pad: [u8; 3],
+    /// For `UtteranceDone`, an [`UtteranceEnd`] as u8; 0 for every other kind.
+    pub status: u8,
+    pub _pad: [u8; 2],
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@
 //! | `gesticulate/units` | request/response | every request answered |
 //! | `gesticulate/speech` | request/response | never lost |
 //! | `gesticulate/robot` | pub/sub [`RobotCommand`] | recorder a second |
+//! | `gesticulate/stop` | event ([`crate::bus::StopCommand`]) | every sink wakes on it |
 
 use std::marker::PhantomData;
 
@@ -57,6 +58,9 @@ pub const ROBOT: Topic<RobotCommand> = Topic::new("gesticulate/robot", 128);
 pub const CAMERA: &str = "gesticulate/camera";
 pub const UNITS: &str = "gesticulate/units";
 pub const SPEECH: &str = "gesticulate/speech";
+/// The emergency stop: an event service alone (no data behind it to wait for), outside
+/// [`ALL`] because no launch-file port reads or writes it: every sink and bridge listens.
+pub const STOP: &str = "gesticulate/stop";
 
 /// Every service of the design.
 pub const ALL: [&str; 7] = [

@@ -200,3 +200,88 @@ pub fn pid_in(line: &str) -> i32 {
         .and_then(|s| s.parse().ok())
         .expect("pid in the log line")
 }
+
+/// Reads robot events until utterance `id` is done (within [`PATIENCE`]); its done event.
+pub fn wait_for_done(
+    events: &gesticulate_runtime::bus::Subscriber<gesticulate_runtime::RobotCommand>,
+    id: u64,
+) -> gesticulate_runtime::RobotCommand {
+    use gesticulate_runtime::RobotEventKind;
+    let deadline = Instant::now() + PATIENCE;
+    while Instant::now() < deadline {
+        if let Some(m) = events.next_timeout(Duration::from_millis(100)).unwrap() {
+            if m.utterance_id == id && m.kind == RobotEventKind::UtteranceDone as u8 {
+                return m;
+            }
+        }
+    }
+    panic!("utterance {id} never ended");
+}
+
+/// Reads robot events until the sink's move to rest (commands of no utterance) reaches
+/// Pepper's rest pose (within [`PATIENCE`]); its keyframes.
+pub fn wait_for_rest(
+    events: &gesticulate_runtime::bus::Subscriber<gesticulate_runtime::RobotCommand>,
+) -> Vec<gesticulate_runtime::RobotCommand> {
+    use gesticulate_runtime::{pepper::REST_POSE, RobotEventKind};
+    let deadline = Instant::now() + PATIENCE;
+    let mut moves = Vec::new();
+    while Instant::now() < deadline {
+        if let Some(m) = events.next_timeout(Duration::from_millis(100)).unwrap() {
+            if m.kind == RobotEventKind::Command as u8 && m.utterance_id == 0 {
+                moves.push(m);
+                if m.joints == REST_POSE {
+                    return moves;
+                }
+            }
+        }
+    }
+    panic!("no move to rest reached it: {} keyframes", moves.len());
+}
+
+/// Reads robot events until utterance `id` has started and sent `keyframes` commands
+/// (within [`PATIENCE`]): the robot is speaking and gesturing.
+pub fn wait_for_gestures(
+    events: &gesticulate_runtime::bus::Subscriber<gesticulate_runtime::RobotCommand>,
+    keyframes: usize,
+) -> u64 {
+    use gesticulate_runtime::RobotEventKind;
+    let deadline = Instant::now() + PATIENCE;
+    let (mut id, mut seen) = (None, 0);
+    while Instant::now() < deadline {
+        if let Some(m) = events.next_timeout(Duration::from_millis(100)).unwrap() {
+            if m.kind == RobotEventKind::UtteranceStarted as u8 {
+                id = Some(m.utterance_id);
+            } else if m.kind == RobotEventKind::Command as u8 && Some(m.utterance_id) == id {
+                seen += 1;
+                if seen >= keyframes {
+                    return m.utterance_id;
+                }
+            }
+        }
+    }
+    panic!("no utterance gestured ({seen} keyframes)");
+}
+
+/// The sim's pose rows in `dir`: whether it came to rest after gesturing and stayed
+/// there for `rest_rows` cycles, `within_s` seconds (the sim's own clock) after it
+/// first moved: a stop cut the gestures short.
+pub fn sim_rested_early(dir: &Path, within_s: f64, rest_rows: usize) -> bool {
+    use gesticulate_runtime::pepper::REST_POSE;
+    let rows = gesticulate_runtime::csv::read_pose_csv(dir.join("sim_pose.csv")).unwrap();
+    let at_rest = |j: &[f32; 14]| j.iter().zip(&REST_POSE).all(|(a, b)| (a - b).abs() < 1e-3);
+    let Some(moved) = rows.iter().position(|r| !at_rest(&r.joints)) else {
+        return false;
+    };
+    let Some(rested) = rows[moved..].iter().position(|r| at_rest(&r.joints)) else {
+        return false;
+    };
+    let rested = moved + rested;
+    rows[rested].t - rows[moved].t < within_s
+        && rows[rested..]
+            .iter()
+            .take(rest_rows)
+            .filter(|r| at_rest(&r.joints))
+            .count()
+            == rest_rows
+}

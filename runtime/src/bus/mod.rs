@@ -11,7 +11,7 @@
 //! One job per file: [`error`] (what failed), [`names`] (prefix and service names),
 //! [`topics`] (typed pub/sub), [`frames`] (camera frames), [`writer`] (initialising writes
 //! into loaned memory), [`request_response`] (units and speech), [`bytes`] (raw byte
-//! services), [`node_loop`] (`Bus::run` and waiting), [`wakeup`] (a worker thread waking
+//! services), [`stop`] (the emergency stop), [`node_loop`] (`Bus::run` and waiting), [`wakeup`] (a worker thread waking
 //! its node's loop), [`admin`] (the graph's nodes, services and leftovers).
 //!
 //! ```no_run
@@ -43,6 +43,7 @@ pub mod frames;
 pub mod names;
 pub mod node_loop;
 pub mod request_response;
+pub mod stop;
 pub mod topics;
 pub mod wakeup;
 pub mod writer;
@@ -61,6 +62,7 @@ pub use request_response::{
     Client, RequestPayload, ResponsePayload, Server, SpeechClient, SpeechServer, UnitsClient,
     UnitsServer,
 };
+pub use stop::{StopCommand, StopListener, StopNotifier, StopOrigin, StopSignal};
 pub use topics::{Message, Publisher, Subscriber};
 pub use wakeup::{ThreadWaker, ThreadWakeup, WakeNotifier};
 pub use writer::{ByteWriter, Overflow};

@@ -18,6 +18,13 @@ pub trait Wakeable {
     /// lost wake-ups).
     #[doc(hidden)]
     fn woke(&self) {}
+
+    /// Reads what the listener holds so that it does not fire again for it: dropped,
+    /// unless the source needs the event ids (`gesticulate/stop`).
+    #[doc(hidden)]
+    fn drain(&self) {
+        let _ = self.listener().try_wait(|_| {});
+    }
 }
 
 /// What woke the node loop.
@@ -106,7 +113,7 @@ impl Bus {
                         // same notifications.
                         for (source, guard) in sources.iter().zip(&guards) {
                             if id.has_event_from(guard) {
-                                let _ = source.listener().try_wait(|_| {});
+                                source.drain();
                                 source.woke();
                             }
                         }
@@ -135,7 +142,7 @@ impl Bus {
                 // state, and a Data step picks up whatever arrived unannounced: a lost
                 // wake-up costs at most LOST_WAKEUP_RECOVERY, never a stalled node.
                 for source in sources {
-                    let _ = source.listener().try_wait(|_| {});
+                    source.drain();
                 }
                 handle_recovery(&mut step, &mut stopped, &mut failure);
             }

@@ -10,7 +10,7 @@ use serde::{Deserialize, Deserializer, Serialize, Serializer};
 use crate::msg::{
     CameraHeader, DominantColour, HandObservation, Hands, Header, Intrinsics, PixelFormat, Pose,
     RobotCommand, RobotEventKind, Skeleton, SpeechRequest, SpeechResponse, Unit, UnitsRequest,
-    MAX_REASON, UNIT_POSES,
+    UtteranceEnd, MAX_REASON, UNIT_POSES,
 };
 use crate::pepper::{JOINT_NAMES as PEPPER_JOINT_NAMES, PEPPER_JOINTS};
 use crate::skeleton::{SKELETON_JOINTS, SKELETON_JOINT_NAMES};
@@ -332,11 +332,25 @@ enum RobotKindJson {
     UtteranceDone,
 }
 
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum UtteranceEndJson {
+    Finished,
+    Stopped,
+}
+
+/// Robot messages written before the status existed read as finished.
+fn finished() -> NamedOrRaw<UtteranceEndJson> {
+    NamedOrRaw::Named(UtteranceEndJson::Finished)
+}
+
 #[derive(Debug, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub(super) struct RobotCommandJson {
     header: HeaderJson,
     kind: NamedOrRaw<RobotKindJson>,
+    #[serde(default = "finished")]
+    status: NamedOrRaw<UtteranceEndJson>,
     send_ns: u64,
     utterance_id: u64,
     joints: PepperJoints<F>,
@@ -353,9 +367,15 @@ impl From<&RobotCommand> for RobotCommandJson {
             Some(RobotEventKind::UtteranceDone) => NamedOrRaw::Named(RobotKindJson::UtteranceDone),
             None => NamedOrRaw::Raw(c.kind.into()),
         };
+        let status = match UtteranceEnd::from_u8(c.status) {
+            Some(UtteranceEnd::Finished) => finished(),
+            Some(UtteranceEnd::Stopped) => NamedOrRaw::Named(UtteranceEndJson::Stopped),
+            None => NamedOrRaw::Raw(c.status.into()),
+        };
         Self {
             header: (&c.header).into(),
             kind,
+            status,
             send_ns: c.send_ns,
             utterance_id: c.utterance_id,
             joints: Named::new(fs(c.joints)),
@@ -374,6 +394,11 @@ impl From<RobotCommandJson> for RobotCommand {
             NamedOrRaw::Named(RobotKindJson::UtteranceDone) => RobotEventKind::UtteranceDone as u8,
             NamedOrRaw::Raw(v) => v.min(u8::MAX.into()) as u8,
         };
+        let status = match j.status {
+            NamedOrRaw::Named(UtteranceEndJson::Finished) => UtteranceEnd::Finished as u8,
+            NamedOrRaw::Named(UtteranceEndJson::Stopped) => UtteranceEnd::Stopped as u8,
+            NamedOrRaw::Raw(v) => v.min(u8::MAX.into()) as u8,
+        };
         Self {
             header: j.header.into(),
             send_ns: j.send_ns,
@@ -381,7 +406,8 @@ impl From<RobotCommandJson> for RobotCommand {
             joints: unfs(j.joints.0),
             clamped: j.clamped,
             kind,
-            _pad: [0; 3],
+            status,
+            _pad: [0; 2],
         }
     }
 }

@@ -249,7 +249,8 @@ mod tests {
             joints: crate::pepper::REST_POSE,
             clamped: 2,
             kind: RobotEventKind::UtteranceDone as u8,
-            _pad: [0; 3],
+            status: crate::msg::UtteranceEnd::Stopped as u8,
+            _pad: [0; 2],
         }
     }
 
@@ -308,6 +309,7 @@ mod tests {
         assert!(v["joints"]["RShoulderPitch"].is_number());
         let v = round_trip(robot_command());
         assert_eq!(v["kind"], json!("utterance_done"));
+        assert_eq!(v["status"], json!("stopped"));
         round_trip(CameraHeader {
             header: header(),
             width: 640,

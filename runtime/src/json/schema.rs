@@ -117,6 +117,7 @@ pub(super) fn robot_schema() -> Value {
             "kind",
             named_or_raw(&["command", "utterance_started", "utterance_done"]),
         ),
+        ("status", named_or_raw(&["finished", "stopped"])),
         ("send_ns", unsigned()),
         ("utterance_id", unsigned()),
         ("joints", pepper_joints_schema()),
