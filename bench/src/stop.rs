@@ -30,8 +30,7 @@ use crate::plan::Profile;
 use crate::report::{Compute, Percentiles};
 
 /// The row's name in the report.
-pub const NAME: &str =
-    "stop: notified -> first hold command to the robot (log robot, imitating at 30 Hz)";
+pub const NAME: &str = "stop: notified -> first hold (log robot, imitating)";
 
 /// Stops timed: `(warmup, recorded)`. Each costs a release and some imitation first.
 fn stops(profile: Profile) -> (u64, u64) {

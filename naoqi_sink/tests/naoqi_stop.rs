@@ -7,6 +7,8 @@
 #[path = "../qi/tests/peer/mod.rs"]
 mod peer;
 
+use std::time::Duration;
+
 use gesticulate_naoqi_sink::config::SinkConfig;
 use gesticulate_naoqi_sink::naoqi::{NaoqiOptions, NaoqiRobot};
 use gesticulate_naoqi_sink::node::Sink;
@@ -64,7 +66,7 @@ fn a_stop_holds_the_robot_then_sends_it_to_rest() {
     fake.wait_calls("ALMotion", "angleInterpolation", 1);
     // A second of the gesture, at the sink's 20 ms cycle: the arm is on its way.
     for _ in 0..50 {
-        std::thread::sleep(std::time::Duration::from_millis(20));
+        std::thread::sleep(Duration::from_millis(20));
         sink.tick(monotonic_ns(), &mut units, &mut out);
     }
 
@@ -103,11 +105,10 @@ fn a_stop_holds_the_robot_then_sends_it_to_rest() {
         say < kill && kill < silence && silence < to_rest,
         "{order:?}"
     );
-    let gesture = &fake.calls_of("ALMotion", "angleInterpolation")[0];
-    assert_eq!(
-        gesture["stopped"], true,
-        "the gesture was killed: {gesture}"
-    );
+    // The gesture's call returns once killed (the stand-in notes it then).
+    peer::wait_for(Duration::from_secs(10), "the gesture to be killed", || {
+        (fake.calls_of("ALMotion", "angleInterpolation")[0]["stopped"] == true).then_some(())
+    });
 
     // The move to rest ends at rest, from where the robot held.
     let angle_lists = rest["args"][1].as_array().unwrap();
