@@ -230,7 +230,12 @@ pub fn wait_for_rest(
         if let Some(m) = events.next_timeout(Duration::from_millis(100)).unwrap() {
             if m.kind == RobotEventKind::Command as u8 && m.utterance_id == 0 {
                 moves.push(m);
-                if m.joints == REST_POSE {
+                // At rest as the sink counts it (within 1e-3 rad a joint).
+                if m.joints
+                    .iter()
+                    .zip(&REST_POSE)
+                    .all(|(a, b)| (a - b).abs() <= 1e-3)
+                {
                     return moves;
                 }
             }
