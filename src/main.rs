@@ -22,6 +22,8 @@ enum Tool {
     Say(gesticulate_naoqi_sink::cli::SayArgs),
     /// Print the fingerprint of a NAOqi 2.9 robot's TLS certificate (no login).
     RobotFingerprint(gesticulate_naoqi_sink::cli::RobotFingerprintArgs),
+    /// Stop every sink of the graph (and of bridged graphs): hold, then rest, until --release.
+    Stop(gesticulate_naoqi_sink::cli::StopArgs),
     /// List the services and nodes alive.
     List(gesticulate_runtime::cli::ListArgs),
     /// Print the messages of a service, one line each.
@@ -51,6 +53,7 @@ impl Tool {
             Tool::Run(a) => gesticulate_runtime::launch::run(a, registry),
             Tool::Say(a) => gesticulate_naoqi_sink::cli::say(a),
             Tool::RobotFingerprint(a) => gesticulate_naoqi_sink::cli::robot_fingerprint(a),
+            Tool::Stop(a) => gesticulate_naoqi_sink::cli::stop(a),
             Tool::List(a) => gesticulate_runtime::cli::list(a),
             Tool::Echo(a) => gesticulate_runtime::cli::echo(a),
             Tool::Import(a) => gesticulate_publishers::cli::import(a),
