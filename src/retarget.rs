@@ -36,6 +36,10 @@ pub struct RetargetArgs {
     /// Smooth the output with a One Euro filter (overrides the config).
     #[arg(long)]
     pub smooth: bool,
+    /// Imitate as a mirror: the robot's left follows the person's right (overrides the
+    /// config's `mirror`; the default is same-side).
+    #[arg(long)]
+    pub mirror: bool,
 }
 
 /// Runs `gesticulate retarget`: offline with `--input`/`--output`, else the node.
@@ -49,6 +53,9 @@ pub fn retarget(args: RetargetArgs) -> anyhow::Result<()> {
     }
     if args.smooth {
         cfg.smoothing.enabled = true;
+    }
+    if args.mirror {
+        cfg.mirror = true;
     }
     match (args.input, args.output) {
         (Some(input), Some(output)) => retarget_file(&input, &output, args.hands.as_deref(), cfg),

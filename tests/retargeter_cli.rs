@@ -52,6 +52,61 @@ fn retarget_offline_writes_a_pose_csv_and_is_seeded() {
 }
 
 #[test]
+fn retarget_mirror_moves_the_robots_left_with_the_persons_right() {
+    use gesticulate_runtime::pepper::{mirror_pose, PepperJoint, PEPPER_JOINTS};
+    let input = shared("data/kinect-v2/laban/Ges01_wavehand.csv");
+    if !input.exists() {
+        eprintln!("no {}: skipped", input.display());
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let run = |name: &str, extra: &[&str]| {
+        let out = dir.path().join(name);
+        let status = Command::new(BIN)
+            .args(["retarget", "--input"])
+            .arg(&input)
+            .arg("--output")
+            .arg(&out)
+            .args(extra)
+            .status()
+            .unwrap();
+        assert!(status.success(), "{name}");
+        let text = std::fs::read_to_string(out).unwrap();
+        text.lines()
+            .skip(1)
+            .map(|l| {
+                let v: Vec<f32> = l.split(',').skip(1).map(|c| c.parse().unwrap()).collect();
+                <[f32; PEPPER_JOINTS]>::try_from(v).unwrap()
+            })
+            .collect::<Vec<_>>()
+    };
+    let same = run("same.csv", &[]);
+    let mirrored = run("mirror.csv", &["--mirror"]);
+    assert_eq!(same.len(), mirrored.len());
+    let mut differs = false;
+    for (a, b) in same.iter().zip(&mirrored) {
+        let want = mirror_pose(a);
+        for j in PepperJoint::ALL {
+            // The finger opening is a random draw per hand, not mirrored.
+            if matches!(j, PepperJoint::LHand | PepperJoint::RHand) {
+                continue;
+            }
+            assert!(
+                (b[j.index()] - want[j.index()]).abs() < 2e-3,
+                "{}: {} vs {}",
+                j.name(),
+                b[j.index()],
+                want[j.index()]
+            );
+        }
+        differs |=
+            (a[PepperJoint::LShoulderPitch.index()] - b[PepperJoint::LShoulderPitch.index()]).abs()
+                > 0.2;
+    }
+    assert!(differs, "the waving arm moves the other side of the robot");
+}
+
+#[test]
 fn retarget_config_errors_name_the_key() {
     let dir = tempfile::tempdir().unwrap();
     let cfg = dir.path().join("bad.toml");

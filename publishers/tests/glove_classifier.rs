@@ -1,8 +1,8 @@
-//! The hand-colour classifier on synthetic glove frames drawn with OpenCV: the wrist yaw
-//! it reports against the paper's formula applied to the rendered colour fractions.
+//! The hand-colour classifier on synthetic glove frames drawn with OpenCV: the facing it
+//! reads against the paper's formula (eq:hands) applied to the rendered colour fractions.
 
 use gesticulate_publishers::glove::{
-    self, classify_hand, classify_hands, max_wrist_yaw, wrist_yaw_from_counts, BgrView, GloveConfig,
+    self, classify_hand, classify_hands, palm_facing, palm_facing_from_counts, BgrView, GloveConfig,
 };
 use gesticulate_runtime::msg::{DominantColour, Intrinsics, Skeleton};
 use gesticulate_runtime::skeleton::SkeletonJoint;
@@ -115,7 +115,7 @@ fn glove(palm_side: i32, back_side: i32, as_discs: bool) -> (Mat, u32, u32) {
 
 fn expected(palm: u32, back: u32, cfg: &GloveConfig) -> (f32, DominantColour) {
     let n = cfg.full_fraction * (2.0 * HALF) * (2.0 * HALF);
-    wrist_yaw_from_counts(palm, back, n, max_wrist_yaw())
+    palm_facing_from_counts(palm, back, n)
 }
 
 #[test]
@@ -135,12 +135,12 @@ fn palm_back_and_mixed_gloves_follow_the_formula() {
     for (p, b, discs) in cases {
         let (frame, palm, back) = glove(p, b, discs);
         let obs = classify_hand(&image(&frame), CENTRE, HALF, &cfg).unwrap();
-        let (yaw, dominant) = expected(palm, back, &cfg);
+        let (facing, dominant) = expected(palm, back, &cfg);
         assert!(obs.confidence > 0.0, "{p} {b}");
+        let got = palm_facing(&obs, &cfg);
         assert!(
-            (obs.wrist_yaw - yaw).abs() < 0.15,
-            "{p} {b}: yaw {} vs formula {yaw}",
-            obs.wrist_yaw
+            (got - facing).abs() < 0.08,
+            "{p} {b}: facing {got} vs formula {facing}"
         );
         assert_eq!(DominantColour::from_u8(obs.dominant), dominant, "{p} {b}");
         assert_eq!(
@@ -161,10 +161,10 @@ fn the_palm_back_switch_is_where_the_formula_puts_it() {
         let back_side = 60 - palm_side;
         let (frame, palm, back) = glove(palm_side, back_side, false);
         let obs = classify_hand(&image(&frame), CENTRE, HALF, &cfg).unwrap();
-        let (yaw, dominant) = expected(palm, back, &cfg);
+        let (facing, dominant) = expected(palm, back, &cfg);
         let got = DominantColour::from_u8(obs.dominant);
         assert_eq!(got, dominant, "palm {palm} px, back {back} px");
-        assert!((obs.wrist_yaw - yaw).abs() < 0.15);
+        assert!((palm_facing(&obs, &cfg) - facing).abs() < 0.08);
         if previous.is_some_and(|p| p != got) {
             switched += 1;
             assert!(
@@ -225,19 +225,18 @@ fn window_scales_with_depth_and_right_hand_is_mirrored() {
         l.window_area,
         r.window_area
     );
-    assert!(
-        l.wrist_yaw > 0.0 && r.wrist_yaw < 0.0,
-        "RWristYaw mirrors: {} {}",
-        l.wrist_yaw,
-        r.wrist_yaw
-    );
+    // Hands without arms: the colour is counted, but a yaw needs the forearm.
+    assert!(l.palm_pixels > 0 && l.confidence == 0.0 && r.confidence == 0.0);
     // No pixel given: the position is projected with the intrinsics.
     let mut s2 = s;
     s2.pixel = [[f32::NAN; 2]; 15];
     let at = k.project([2.0, -0.5, 0.0]).unwrap();
     let moved = classify_hands(&image(&frame), &k, &s2, &cfg).unwrap();
     let direct = classify_hand(&image(&frame), at, half(2.0), &cfg).unwrap();
-    assert_eq!(moved.hands[0], direct);
+    let counts = |o: &gesticulate_runtime::msg::HandObservation| {
+        (o.palm_pixels, o.back_pixels, o.window_area, o.dominant)
+    };
+    assert_eq!(counts(&moved.hands[0]), counts(&direct));
 }
 
 #[test]

@@ -6,7 +6,9 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "snake_case")]
 pub enum ArmMethod {
-    /// The paper's equations as written (section 3.1), in NAOqi's signs.
+    /// The paper's equations (section 3.1), in NAOqi's signs, each read where its frame
+    /// is degenerate so the limb points where the person's does (see
+    /// `kinematics::paper_left_arm`).
     Paper,
     /// The exact inverse of Pepper's arm chain: the robot's upper arm and forearm point
     /// along the human's wherever the robot can reach.
@@ -70,11 +72,9 @@ pub struct RetargetConfig {
     /// neck on most people, which reads as a bowed head.
     pub head_pitch_offset: f32,
     pub head_yaw_proxy: HeadYawProxy,
-    /// Added to ElbowYaw (rad, left arm's sign; the right arm gets its mirror) while the
-    /// classifier sees only palm colour. The paper says ElbowYaw "is modified" when the
-    /// palm is up and gives no amount; 0.5 rad turns the forearm the way the palm turns
-    /// (supination) so the wrist, limited to +-1.82 rad, does not have to do it alone.
-    pub palm_up_elbow_yaw: f32,
+    /// Imitate as a mirror: the robot's left arm follows the person's right (and the
+    /// head turns the other way), as facing someone who mirrors you. Off: same side.
+    pub mirror: bool,
     /// Range of the random finger opening drawn each frame (0 closed .. 1 open); clamped
     /// to the Hand joint's limits.
     pub hand_opening_min: f32,
@@ -92,7 +92,7 @@ impl Default for RetargetConfig {
             head_pitch_yaw_gain: 0.15,
             head_pitch_offset: 0.0,
             head_yaw_proxy: HeadYawProxy::Zero,
-            palm_up_elbow_yaw: 0.5,
+            mirror: false,
             hand_opening_min: 0.2,
             hand_opening_max: 0.9,
             seed: 0,

@@ -136,49 +136,117 @@ impl ArmDirections {
     }
 }
 
-/// The paper's arm equations (section 3.1, eqs. 1-3) for a left arm, in NAOqi's signs.
-/// Unclamped; `previous` supplies the ElbowYaw where the equations leave it undefined.
-///
-/// Readings chosen where the paper is loose:
-/// - ShoulderRoll = arccos(LRS . LSE) - pi/2 with LRS the unit vector from the **left
-///   shoulder to the right** one: then the arm along the body or pointing forward gives
-///   0 and out to the side pi/2, NAOqi's signs with no further change. (It equals
-///   arcsin of the upper arm's lateral component.)
-/// - ShoulderPitch = arcsin(LSE_z) with the sign flipped: the paper's pitch is positive
-///   raising the arm, NAOqi's positive lowering it. arcsin cannot tell an arm pointing
-///   forward from one pointing back at the same height: both give the forward value.
-/// - ElbowRoll "as the shoulder roll, rotated by -pi": the angle at the elbow between
-///   the vectors to the shoulder and to the hand (pi when straight), minus pi: 0 straight,
-///   -pi/2 bent at a right angle, NAOqi's signs.
-/// - ElbowYaw = rangeConv(atan2(LEH_z, LEH_y)) on the forearm's lateral (y) and vertical
-///   (z) components, in the body frame (not relative to the upper arm). The paper's
-///   conversion maps [pi/2, pi] to [-pi/2, 0], a shift by -pi; it says [-pi, -pi/2] goes
-///   to [0, pi], but the only continuous reading (joining the first piece at +-pi) is the
-///   same shift, giving [0, pi/2]; that is what is used. The paper leaves (-pi/2, pi/2)
-///   (forearm pointing outwards) undefined: the same shift is extended over it and the
-///   result clamped by the caller. With no lateral or vertical component (forearm
-///   straight forward or back) atan2 is undefined and `previous` is kept. This reading
-///   is exact for an upper arm pointing forward (pitch 0, roll 0) and approximate
-///   elsewhere.
-pub fn paper_left_arm(arm: &ArmDirections, previous_elbow_yaw: f64) -> ArmAngles {
-    let uz = arm.upper.z;
-    let left_to_right = -Vector3::y();
-    let shoulder_roll = angle_between(&left_to_right, &arm.upper) - FRAC_PI_2;
-    let shoulder_pitch = -uz.clamp(-1.0, 1.0).asin();
-    let to_shoulder = -arm.upper;
-    let elbow_roll = angle_between(&to_shoulder, &arm.forearm) - PI;
-    let (fy, fz) = (arm.forearm.y, arm.forearm.z);
-    let elbow_yaw = if fy.hypot(fz) > DEGENERATE {
-        wrap_angle(fz.atan2(fy) - PI)
+/// Below this support (the length of the components an angle is measured from, for
+/// unit vectors) the angle is undefined and the previous value holds.
+const HOLD_BELOW: f64 = 0.0175; // sin 1 degree
+/// From this support up the angle is measured outright; between the two it is blended
+/// with the previous value by how well it is defined, so noise near a singularity (a
+/// nearly straight elbow, an upper arm along the pitch axis) moves the joint at most
+/// about 1 / `FULL_FROM` times as fast as the limb moves, instead of flipping it. Below
+/// the 0.157 rad bend of Pepper's elbow origin, so the geometric method measures a
+/// straight human arm (its forearm is that bend away from the robot's singular line).
+const FULL_FROM: f64 = 0.139; // sin 8 degrees
+
+/// How well an angle measured from components of length `support` is defined: 0 (hold)
+/// .. 1 (measured).
+fn definedness(support: f64) -> f64 {
+    ((support - HOLD_BELOW) / (FULL_FROM - HOLD_BELOW)).clamp(0.0, 1.0)
+}
+
+/// An angle clamped into a joint's range `[lo, hi]` (inside (-pi, pi]) as a point on the
+/// circle: one outside the range goes to the limit nearer it round the circle, the pose
+/// nearest the one asked for.
+fn clamp_circular(angle: f64, (lo, hi): (f64, f64)) -> f64 {
+    let a = wrap_angle(angle);
+    if (lo..=hi).contains(&a) {
+        a
+    } else if wrap_angle(a - hi).abs() <= wrap_angle(a - lo).abs() {
+        hi
     } else {
-        previous_elbow_yaw
+        lo
+    }
+}
+
+/// A joint's new value: `measured` (any angle; brought into `range` by
+/// [`clamp_circular`]) approached from `previous` (inside `range`) by the share `weight`,
+/// through the joint's own range, since the joint cannot pass through the angles it
+/// cannot reach.
+fn blend_in_range(measured: f64, previous: f64, weight: f64, range: (f64, f64)) -> f64 {
+    let target = clamp_circular(measured, range);
+    let previous = previous.clamp(range.0, range.1);
+    previous + weight * (target - previous)
+}
+
+/// The paper's arm equations (section 3.1) for a left arm, in NAOqi's signs, each read
+/// where its frame is degenerate so that the robot's limb points where the person's does,
+/// and continuous in the input. Clamped to the left arm's limits (ElbowYaw is measured
+/// about the upper arm the robot will really have); `previous` supplies the angles the
+/// equations leave undefined.
+///
+/// - `eq:alpha_shoulder_roll`: ShoulderRoll = arccos(LRS . LSE) - pi/2 with LRS the unit
+///   vector from the **left shoulder to the right** one: the arm along the body or
+///   pointing forward gives 0 and out to the side pi/2, NAOqi's signs with no further
+///   change (it equals arcsin of the upper arm's lateral component). Taken as written.
+/// - `eq:elbow pitch`: sin(LSβ) = ‖A‖ / ‖LSE‖ with ‖A‖ = LSE_z, read with ‖LSE‖ the length
+///   of the upper arm's projection on the sagittal plane (1 when the arm is in it, as the
+///   paper's derivation assumes) and the quadrant from the forward component: LSβ =
+///   atan2(LSE_z, LSE_x), negated for NAOqi (positive lowers the arm). Literal arcsin
+///   folds an arm pointing back onto the front and ignores the roll; this reading is
+///   exact for the paper's own roll. Undefined for an arm straight out to the side (the
+///   projection vanishes): held, blended by the projection's length.
+/// - ElbowRoll "as the shoulder roll, rotated by -pi": the angle at the elbow between the
+///   vectors to the shoulder and to the hand (pi when straight), minus pi: 0 straight,
+///   -pi/2 bent at a right angle. Taken as written.
+/// - `eq:elbow_yaw`: LEγ = rangeConv(atan(LEH_z / LEH_y)) with LEH's y and z read **in
+///   the upper arm's own frame** (the bicep frame after the pitch and roll above), not
+///   the body's: the paper's reading is that frame for an upper arm pointing forward,
+///   and in the body frame it is degenerate exactly in the commonest talking pose
+///   (upper arm hanging, forearm forward: the forearm has no y or z there, so a few
+///   degrees above or below the elbow flip it by pi). rangeConv maps [pi/2, pi] to
+///   [-pi/2, 0], a shift by -pi; the same shift over the whole circle is
+///   atan2(-LEH_z, -LEH_y). Undefined for a straight arm (no y or z left): held, blended
+///   by |sin| of the bend.
+///
+/// Where it still differs from [`geometric_left_arm`]: Pepper's real offsets (the elbow
+/// 0.015 m outboard of the bicep axis, the 0.157 rad bend of the elbow's origin) are
+/// ignored, as the paper ignores them: the forearm lands within about 10 degrees.
+pub fn paper_left_arm(arm: &ArmDirections, previous: &ArmAngles) -> ArmAngles {
+    use gesticulate_runtime::PepperJoint as J;
+    let clamp = |v: f64, j: J| {
+        let (lo, hi) = left_limit(j);
+        v.clamp(lo, hi)
     };
+    let u = arm.upper;
+    let left_to_right = -Vector3::y();
+    let shoulder_roll = clamp(
+        angle_between(&left_to_right, &u) - FRAC_PI_2,
+        J::LShoulderRoll,
+    );
+    let shoulder_pitch = blend_in_range(
+        -u.z.atan2(u.x),
+        previous.shoulder_pitch,
+        definedness(u.x.hypot(u.z)),
+        left_limit(J::LShoulderPitch),
+    );
+    let to_shoulder = -u;
+    let elbow_roll = clamp(
+        angle_between(&to_shoulder, &arm.forearm) - PI,
+        J::LElbowRoll,
+    );
+    let g = chain::upper_arm_rotation(shoulder_pitch, shoulder_roll)
+        .inverse_transform_vector(&arm.forearm);
+    let elbow_yaw = blend_in_range(
+        (-g.z).atan2(-g.y),
+        previous.elbow_yaw,
+        definedness(g.y.hypot(g.z)),
+        left_limit(J::LElbowYaw),
+    );
     ArmAngles {
         shoulder_pitch,
         shoulder_roll,
         elbow_yaw,
         elbow_roll,
-        wrist_yaw: 0.0,
+        wrist_yaw: previous.wrist_yaw,
     }
 }
 
@@ -194,14 +262,13 @@ fn left_limit(j: gesticulate_runtime::PepperJoint) -> (f64, f64) {
 /// Angles are clamped to the left arm's limits inside, since the forearm must be solved
 /// relative to the upper arm the robot will really have. `previous` supplies the angles
 /// that are free in singular poses (ShoulderPitch with the upper arm along the pitch
-/// axis, out to the side; ElbowYaw with the arm straight).
+/// axis, out to the side; ElbowYaw with the forearm along the elbow's base axis): near
+/// them the measured angle is blended with the previous one by how well it is defined,
+/// so the output stays continuous.
 ///
-/// Where this differs from [`paper_left_arm`]: pitch comes from the upper arm's angle in
-/// the sagittal plane (atan2 over the full circle, so an arm pointing back or up over
-/// the head is told apart; arcsin folds them onto the front); roll is solved together
-/// with pitch from the URDF's real upper-arm offset instead of mixing into it; ElbowYaw
-/// is measured about the robot's own upper arm (the paper's is in the body frame) and
-/// ElbowRoll accounts for the 0.157 rad bend in Pepper's elbow origin.
+/// Where this differs from [`paper_left_arm`]: roll is solved together with pitch from
+/// the URDF's real upper-arm offset instead of ignoring it, and ElbowYaw and ElbowRoll
+/// account for the 0.157 rad bend in Pepper's elbow origin.
 pub fn geometric_left_arm(arm: &ArmDirections, previous: &ArmAngles) -> ArmAngles {
     use gesticulate_runtime::PepperJoint as J;
     let (roll_lo, roll_hi) = left_limit(J::LShoulderRoll);
@@ -218,24 +285,25 @@ pub fn geometric_left_arm(arm: &ArmDirections, previous: &ArmAngles) -> ArmAngle
     let roll = ((u.y / planar).clamp(-1.0, 1.0).asin() - phase).clamp(roll_lo, roll_hi);
     let v = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), roll) * d;
     // Ry(pitch) turns (x, z) by -pitch: pitch = angle(v) - angle(u) in the x-z plane.
-    let pitch = if u.x.hypot(u.z) > DEGENERATE && v.x.hypot(v.z) > DEGENERATE {
-        let p = wrap_angle(v.z.atan2(v.x) - u.z.atan2(u.x));
-        // An arm reaching back past the pitch limit: keep the nearer limit.
-        p.clamp(pitch_lo, pitch_hi)
-    } else {
-        previous.shoulder_pitch.clamp(pitch_lo, pitch_hi)
-    };
+    // An arm reaching back past the pitch limit goes to the nearer limit.
+    let pitch = blend_in_range(
+        v.z.atan2(v.x) - u.z.atan2(u.x),
+        previous.shoulder_pitch,
+        definedness(u.x.hypot(u.z).min(v.x.hypot(v.z))),
+        (pitch_lo, pitch_hi),
+    );
 
     // Forearm in the elbow's base frame: Rx(yaw) Rz(roll) x = g.
     let base = chain::elbow_base_rotation(pitch, roll);
     let g = base.inverse_transform_vector(&arm.forearm);
     let elbow_roll = (-g.x.clamp(-1.0, 1.0).acos()).clamp(eroll_lo, eroll_hi);
     // g_y = sin(roll) cos(yaw), g_z = sin(roll) sin(yaw), with sin(roll) < 0.
-    let elbow_yaw = if g.y.hypot(g.z) > DEGENERATE {
-        (-g.z).atan2(-g.y).clamp(eyaw_lo, eyaw_hi)
-    } else {
-        previous.elbow_yaw.clamp(eyaw_lo, eyaw_hi)
-    };
+    let elbow_yaw = blend_in_range(
+        (-g.z).atan2(-g.y),
+        previous.elbow_yaw,
+        definedness(g.y.hypot(g.z)),
+        (eyaw_lo, eyaw_hi),
+    );
     ArmAngles {
         shoulder_pitch: pitch,
         shoulder_roll: roll,
@@ -243,6 +311,26 @@ pub fn geometric_left_arm(arm: &ArmDirections, previous: &ArmAngles) -> ArmAngle
         elbow_roll,
         wrist_yaw: previous.wrist_yaw,
     }
+}
+
+/// The robot's LWristYaw that turns the back of its hand where a hand source says the
+/// person's faces: `person_yaw` is a yaw in the person's forearm link
+/// ([`chain::person_forearm_link`] of `arm`, body frame, outward the body's left), the
+/// meaning of a yaw on `gesticulate/hands`; the direction it gives is turned into the
+/// WristYaw of the robot's own forearm at `robot` by the chain's
+/// [`chain::wrist_yaw_towards`]. The sign of eq:hands therefore lives in the chain: the
+/// palm faces the camera in the robot's FK when it did in the person's. Clamped to the
+/// wrist's limit nearer the direction asked for; `None` when the arm is
+/// degenerate or the direction lies along the robot's forearm.
+pub fn robot_wrist_yaw(arm: &ArmDirections, person_yaw: f64, robot: &ArmAngles) -> Option<f64> {
+    let person =
+        chain::person_forearm_link(&arm.upper, &arm.forearm, &Vector3::y(), &Vector3::z())?;
+    let back =
+        person * (UnitQuaternion::from_axis_angle(&Vector3::x_axis(), person_yaw) * Vector3::z());
+    let forearm = chain::arm_frames(robot, Side::Left).forearm.rotation;
+    let yaw = chain::wrist_yaw_towards(&forearm, &back)?;
+    let (lo, hi) = left_limit(gesticulate_runtime::PepperJoint::LWristYaw);
+    Some(clamp_circular(yaw, (lo, hi)))
 }
 
 /// Head angles (radians, NAOqi signs), unclamped.
@@ -283,29 +371,64 @@ mod tests {
 
     #[test]
     fn paper_equations_on_plain_vectors() {
+        use gesticulate_runtime::PepperJoint as J;
+        let held = ArmAngles {
+            elbow_yaw: -0.7,
+            shoulder_pitch: 0.3,
+            ..Default::default()
+        };
         let hanging = ArmDirections {
             upper: unit(0.0, 0.0, -1.0),
             forearm: unit(0.0, 0.0, -1.0),
         };
-        let a = paper_left_arm(&hanging, 0.0);
+        let a = paper_left_arm(&hanging, &held);
         assert!((a.shoulder_pitch - FRAC_PI_2).abs() < 1e-9);
-        assert!(a.shoulder_roll.abs() < 1e-9 && a.elbow_roll.abs() < 1e-9);
-        assert!((a.elbow_yaw - FRAC_PI_2).abs() < 1e-9);
-        let t = ArmDirections {
+        assert_eq!(a.shoulder_roll, left_limit(J::LShoulderRoll).0);
+        assert_eq!(a.elbow_roll, left_limit(J::LElbowRoll).1, "straight");
+        assert_eq!(a.elbow_yaw, -0.7, "a straight arm's ElbowYaw holds");
+        // Pointing back and down: pitch past pi/2, not folded onto the front.
+        let back = ArmDirections {
+            upper: unit(-0.4, 0.0, -0.9165),
+            forearm: unit(-0.4, 0.0, -0.9165),
+        };
+        let pitch = paper_left_arm(&back, &held).shoulder_pitch;
+        assert!(
+            (pitch - (PI - 0.9165f64.atan2(0.4))).abs() < 1e-9,
+            "{pitch}"
+        );
+        // Out to the side: pitch undefined, held; roll at its limit.
+        let side = ArmDirections {
             upper: unit(0.0, 1.0, 0.0),
             forearm: unit(0.0, 1.0, 1.0),
         };
-        let a = paper_left_arm(&t, 0.0);
-        assert!(a.shoulder_pitch.abs() < 1e-9 && (a.shoulder_roll - FRAC_PI_2).abs() < 1e-9);
+        let a = paper_left_arm(&side, &held);
+        assert_eq!(a.shoulder_pitch, 0.3);
         assert!((a.elbow_roll + PI / 4.0).abs() < 1e-9);
-        // Forearm up-and-outwards: atan2 = pi/4, shifted by -pi.
-        assert!((a.elbow_yaw + 3.0 * PI / 4.0).abs() < 1e-9);
-        // Forearm straight forward: ElbowYaw undefined, the previous value stays.
-        let f = ArmDirections {
+        // Upper arm forward: the upper arm's frame is the body's, as in the paper.
+        let forward = ArmDirections {
             upper: unit(1.0, 0.0, 0.0),
-            forearm: unit(1.0, 0.0, 0.0),
+            forearm: unit(0.0, -1.0, 1.0),
         };
-        assert_eq!(paper_left_arm(&f, -0.7).elbow_yaw, -0.7);
+        // Forearm up and inwards: atan2(z, y) = 3 pi/4, shifted by -pi.
+        let a = paper_left_arm(&forward, &held);
+        assert!((a.elbow_yaw + PI / 4.0).abs() < 0.01, "{a:?}");
+    }
+
+    #[test]
+    fn paper_elbow_yaw_does_not_flip_around_elbow_height() {
+        // Upper arm hanging, forearm forward with the hand 10 degrees below and above the
+        // elbow: the paper's body-frame reading gave +pi/2 and -pi/2.
+        let t = 10f64.to_radians();
+        let yaws = [-t, t].map(|e| {
+            let arm = ArmDirections {
+                upper: unit(0.0, 0.0, -1.0),
+                forearm: unit(e.cos(), 0.0, e.sin()),
+            };
+            paper_left_arm(&arm, &ArmAngles::default()).elbow_yaw
+        });
+        for y in yaws {
+            assert!((y + FRAC_PI_2).abs() < 0.01, "{yaws:?}");
+        }
     }
 
     #[test]

@@ -8,12 +8,14 @@
 //!   [`gesticulate_runtime::pepper`], shared with the markerless source and the sink.
 //! - [`Retargeter`]: frame-to-frame state (held values, seeded finger draws, optional
 //!   One Euro smoothing, limits).
+//! - [`mirror`]: imitation as a mirror (the person's right drives the robot's left).
 //! - [`node`]: the `retarget` node on the bus (the role and its offline form are the
 //!   binary's).
 
 pub mod config;
 pub mod filter;
 pub mod kinematics;
+pub mod mirror;
 pub mod node;
 mod retargeter;
 

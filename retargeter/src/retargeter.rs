@@ -1,7 +1,7 @@
 //! The retargeter: one skeleton (and optionally the hand classifier's view) in, one
 //! Pepper pose out, always finite and inside the robot's limits.
 
-use gesticulate_runtime::msg::{DominantColour, HandObservation, Hands, Skeleton};
+use gesticulate_runtime::msg::{HandObservation, Hands, Skeleton};
 use gesticulate_runtime::pepper::{
     clamp_joint, ArmAngles, PepperJoint, Side, PEPPER_JOINTS, REST_POSE,
 };
@@ -12,6 +12,7 @@ use rand_chacha::ChaCha8Rng;
 use crate::config::{ArmMethod, HeadYawProxy, RetargetConfig};
 use crate::filter::OneEuro;
 use crate::kinematics::{self, ArmDirections, BodyFrame};
+use crate::mirror;
 
 /// Maps skeletons onto Pepper's joints, frame after frame. Keeps the last good value of
 /// every joint, so a joint the skeleton lost holds still instead of jumping.
@@ -20,8 +21,8 @@ pub struct Retargeter {
     config: RetargetConfig,
     /// The last pose returned (clamped, finite); the rest pose before the first frame.
     last: [f32; PEPPER_JOINTS],
-    /// Arm angles before the palm-up adjustment, left arm's signs: what the kinematics
-    /// hold on to in singular poses.
+    /// Arm angles as last written, left arm's signs: what the kinematics hold on to in
+    /// singular poses.
     arm_state: [ArmAngles; 2],
     rng: ChaCha8Rng,
     filters: [OneEuro; PEPPER_JOINTS],
@@ -56,9 +57,20 @@ impl Retargeter {
         self.last
     }
 
-    /// Retargets one frame. `hands` (index 0 the person's left) sets the wrist yaws and
-    /// the palm-up ElbowYaw adjustment; without it the wrist yaws hold.
+    /// Retargets one frame. `hands` (index 0 the person's left) sets the wrist yaws;
+    /// without it the wrist yaws hold. With `mirror` set, the person's mirror image is
+    /// retargeted.
     pub fn retarget(&mut self, skeleton: &Skeleton, hands: Option<&Hands>) -> [f32; PEPPER_JOINTS] {
+        let mirrored = self.config.mirror.then(|| {
+            (
+                mirror::mirrored_skeleton(skeleton),
+                hands.map(mirror::mirrored_hands),
+            )
+        });
+        let (skeleton, hands) = match &mirrored {
+            Some((s, h)) => (s, h.as_ref()),
+            None => (skeleton, hands),
+        };
         let mut pose = self.last;
         let frame = (skeleton.tracked != 0)
             .then(|| BodyFrame::from_skeleton(skeleton))
@@ -115,6 +127,15 @@ impl Retargeter {
         (a.min(b), a.max(b))
     }
 
+    /// One arm: the arm method's angles, then the wrist. A hand source's yaw says where
+    /// the back of the person's hand faces relative to their forearm
+    /// (`chain::person_forearm_link`); [`kinematics::robot_wrist_yaw`] turns that
+    /// direction into the WristYaw of the forearm the robot really has, by its own chain,
+    /// so the robot shows its palm where the person shows theirs whatever the method.
+    /// Palm up is part of that direction (the classifier points it up), so ElbowYaw is
+    /// not touched: the paper's "LEγ is modified when palms are up" is read as the wrist's
+    /// work, since turning ElbowYaw with a hanging upper arm swings the forearm sideways
+    /// and does not turn the palm up.
     fn arm(
         &mut self,
         skeleton: &Skeleton,
@@ -131,30 +152,29 @@ impl Retargeter {
                 Side::Right => d.mirrored(),
             };
             let previous = self.arm_state[slot];
-            let mut angles = match self.config.arm_method {
-                ArmMethod::Paper => kinematics::paper_left_arm(&as_left, previous.elbow_yaw),
+            let angles = match self.config.arm_method {
+                ArmMethod::Paper => kinematics::paper_left_arm(&as_left, &previous),
                 ArmMethod::Geometric => kinematics::geometric_left_arm(&as_left, &previous),
             };
-            angles.wrist_yaw = previous.wrist_yaw;
             if angles_finite(&angles) {
                 self.arm_state[slot] = angles;
             }
-        }
-        if let Some(h) = hand.filter(|h| h.wrist_yaw.is_finite()) {
-            // The classifier reports the robot's value for that hand (NAOqi signs).
-            let yaw = h.wrist_yaw as f64;
-            self.arm_state[slot].wrist_yaw = match side {
-                Side::Left => yaw,
-                Side::Right => -yaw,
-            };
-        }
-        let mut out = self.arm_state[slot];
-        if let Some(h) = hand {
-            if h.palm_up != 0 && DominantColour::from_u8(h.dominant) == DominantColour::Palm {
-                out.elbow_yaw += self.config.palm_up_elbow_yaw as f64;
+            let person_yaw = hand.filter(|h| h.wrist_yaw.is_finite()).map(|h| {
+                // The source gives that hand's own joint signs; the kinematics work as left.
+                let yaw = h.wrist_yaw as f64;
+                match side {
+                    Side::Left => yaw,
+                    Side::Right => -yaw,
+                }
+            });
+            let state = &mut self.arm_state[slot];
+            if let Some(yaw) =
+                person_yaw.and_then(|y| kinematics::robot_wrist_yaw(&as_left, y, state))
+            {
+                state.wrist_yaw = yaw;
             }
         }
-        out.write_to(pose, side);
+        self.arm_state[slot].write_to(pose, side);
     }
 
     fn head(

@@ -87,8 +87,14 @@ fn arms_hanging() {
         );
         assert_mirrored_sides(&p);
     }
-    // Both readings agree on the ElbowYaw of a hanging arm: pi/2.
-    near(&run(ArmMethod::Paper, &s), J::LElbowYaw, FRAC_PI_2, 1e-4);
+    // The paper's ElbowYaw, measured about the upper arm, is undefined for a straight
+    // arm: it holds (here the rest pose's value).
+    near(
+        &run(ArmMethod::Paper, &s),
+        J::LElbowYaw,
+        REST_POSE[J::LElbowYaw.index()],
+        1e-6,
+    );
     let g = run(ArmMethod::Geometric, &s);
     let (eu, ef) = direction_errors(&g, DOWN, DOWN);
     assert!(
@@ -181,21 +187,16 @@ fn elbow_bent_90_degrees() {
 }
 
 #[test]
-fn arm_pointing_back_is_told_apart_by_geometric_only() {
+fn arm_pointing_back_is_told_apart_by_both_methods() {
     let back_down = unit([-0.5, 0.0, -0.866]);
     let front_down = unit([0.5, 0.0, -0.866]);
-    let geo_back = run(ArmMethod::Geometric, &symmetric(back_down, back_down));
-    let geo_front = run(ArmMethod::Geometric, &symmetric(front_down, front_down));
-    near(&geo_back, J::LShoulderPitch, FRAC_PI_2 + FRAC_PI_6, 0.03);
-    near(&geo_front, J::LShoulderPitch, FRAC_PI_2 - FRAC_PI_6, 0.03);
-    let paper_back = run(ArmMethod::Paper, &symmetric(back_down, back_down));
-    let paper_front = run(ArmMethod::Paper, &symmetric(front_down, front_down));
-    near(
-        &paper_back,
-        J::LShoulderPitch,
-        paper_front[J::LShoulderPitch.index()],
-        1e-5,
-    );
+    for method in [ArmMethod::Geometric, ArmMethod::Paper] {
+        let back = run(method, &symmetric(back_down, back_down));
+        let front = run(method, &symmetric(front_down, front_down));
+        // Pointing back 30 degrees needs pitch 2.094, a hair past the limit (2.086).
+        near(&back, J::LShoulderPitch, FRAC_PI_2 + FRAC_PI_6, 0.03);
+        near(&front, J::LShoulderPitch, FRAC_PI_2 - FRAC_PI_6, 0.03);
+    }
 }
 
 #[test]
@@ -280,31 +281,79 @@ fn hand_opening_is_random_seeded_and_in_range() {
     );
 }
 
+/// Where the back of the left hand faces for a yaw stated in the person's forearm link
+/// (the meaning of a yaw on `gesticulate/hands`), body frame.
+fn person_back(upper: [f32; 3], forearm: [f32; 3], yaw: f64) -> nalgebra::Vector3<f64> {
+    use nalgebra::{UnitQuaternion, Vector3};
+    let v = |a: [f32; 3]| Vector3::new(a[0] as f64, a[1] as f64, a[2] as f64);
+    let link =
+        chain::person_forearm_link(&v(upper), &v(forearm), &Vector3::y(), &Vector3::z()).unwrap();
+    link * (UnitQuaternion::from_axis_angle(&Vector3::x_axis(), yaw) * Vector3::z())
+}
+
 #[test]
-fn wrist_yaw_and_palm_up_come_from_the_hands() {
+fn the_wrist_turns_the_back_of_the_hand_where_the_source_says() {
     use gesticulate_runtime::msg::{DominantColour, HandObservation, Hands};
-    let s = symmetric(DOWN, FORWARD);
-    let mut r = Retargeter::new(RetargetConfig::default());
-    let plain = r.retarget(&s, None);
-    let palm_up = HandObservation {
-        wrist_yaw: 1.0,
-        confidence: 1.0,
-        dominant: DominantColour::Palm as u8,
-        palm_up: 1,
-        ..Default::default()
-    };
-    let hands = Hands {
-        hands: [palm_up, HandObservation::default()],
-        ..Default::default()
-    };
-    let p = r.retarget(&s, Some(&hands));
-    near(&p, J::LWristYaw, 1.0, 1e-6);
-    near(&p, J::RWristYaw, plain[J::RWristYaw.index()], 1e-6);
-    near(&p, J::LElbowYaw, plain[J::LElbowYaw.index()] + 0.5, 1e-5);
-    // The palm turned away again: the adjustment goes, the yaw holds until seen again.
-    let p = r.retarget(&s, None);
-    near(&p, J::LElbowYaw, plain[J::LElbowYaw.index()], 1e-5);
-    near(&p, J::LWristYaw, 1.0, 1e-6);
+    let bent = unit([0.3, 0.0, -1.0]);
+    for (method, upper, forearm) in [
+        (ArmMethod::Geometric, DOWN, FORWARD),
+        (ArmMethod::Paper, DOWN, FORWARD),
+        (ArmMethod::Geometric, DOWN, bent),
+        (
+            ArmMethod::Paper,
+            unit([0.3, 0.0, -1.0]),
+            unit([1.0, 0.3, 0.2]),
+        ),
+    ] {
+        let s = symmetric(upper, forearm);
+        let cfg = RetargetConfig {
+            arm_method: method,
+            ..Default::default()
+        };
+        let mut r = Retargeter::new(cfg);
+        // A twin without hands: the arm joints must not depend on the wrist.
+        let mut twin = Retargeter::new(cfg);
+        let plain = r.retarget(&s, None);
+        twin.retarget(&s, None);
+        let mut last = plain;
+        for yaw in [-1.4, -0.5, 0.0, 0.8] {
+            let seen = HandObservation {
+                wrist_yaw: yaw as f32,
+                confidence: 1.0,
+                dominant: DominantColour::Palm as u8,
+                ..Default::default()
+            };
+            let hands = Hands {
+                hands: [seen, HandObservation::default()],
+                ..Default::default()
+            };
+            let p = r.retarget(&s, Some(&hands));
+            let without = twin.retarget(&s, None);
+            let robot = chain::arm_points(&ArmAngles::from_pose(&p, Side::Left), Side::Left);
+            let want = person_back(upper, forearm, yaw);
+            // The robot's forearm is the person's (within the method's accuracy): its
+            // back of the hand faces the same way about it.
+            assert!(
+                robot.hand_back.dot(&want) > 0.95,
+                "{method:?} {yaw}: {:?} vs {want:?}",
+                robot.hand_back
+            );
+            near(&p, J::RWristYaw, plain[J::RWristYaw.index()], 1e-6);
+            for j in [
+                J::LShoulderPitch,
+                J::LShoulderRoll,
+                J::LElbowYaw,
+                J::LElbowRoll,
+            ] {
+                near(&p, j, without[j.index()], 1e-6);
+            }
+            last = p;
+        }
+        assert_ne!(last[J::LWristYaw.index()], plain[J::LWristYaw.index()]);
+        // No hands: the yaw holds.
+        let held = r.retarget(&s, None);
+        near(&held, J::LWristYaw, last[J::LWristYaw.index()], 0.0);
+    }
 }
 
 #[test]
@@ -327,4 +376,58 @@ fn smoothing_is_off_by_default_and_damps_jitter_when_on() {
     let smooth = jitter(cfg);
     assert!(raw > 0.05, "{raw}");
     assert!(smooth < raw / 3.0, "{smooth} vs {raw}");
+}
+
+#[test]
+fn mirror_mode_moves_the_robots_left_with_the_persons_right() {
+    use gesticulate_runtime::msg::{HandObservation, Hands};
+    use gesticulate_runtime::pepper::mirror_pose;
+    // Left arm hanging with the forearm forward, right arm raised forward and out, head
+    // turned to the person's left, a wrist yaw seen on the left hand only.
+    let mut s = person(
+        [
+            DOWN,
+            FORWARD,
+            unit([0.6, -0.3, -0.3]),
+            unit([0.5, -0.5, 0.3]),
+        ],
+        [0.1, 0.0, 1.0],
+    );
+    s.head_orientation = [0.4, 0.0, 0.0];
+    let hands = Hands {
+        hands: [
+            HandObservation {
+                wrist_yaw: 0.8,
+                confidence: 1.0,
+                ..Default::default()
+            },
+            HandObservation::default(),
+        ],
+        ..Default::default()
+    };
+    for method in [ArmMethod::Geometric, ArmMethod::Paper] {
+        let cfg = RetargetConfig {
+            arm_method: method,
+            hand_opening_min: 0.5,
+            hand_opening_max: 0.5,
+            ..Default::default()
+        };
+        let same = Retargeter::new(cfg).retarget(&s, Some(&hands));
+        let mirrored = Retargeter::new(RetargetConfig {
+            mirror: true,
+            ..cfg
+        })
+        .retarget(&s, Some(&hands));
+        let want = mirror_pose(&same);
+        for j in J::ALL {
+            near(&mirrored, j, want[j.index()], 2e-3);
+        }
+        // The robot's left does what the person's right does: it is raised.
+        assert!(
+            same[J::LShoulderPitch.index()] - mirrored[J::LShoulderPitch.index()] > 0.8,
+            "{method:?}"
+        );
+        near(&mirrored, J::HeadYaw, -0.4, 1e-5);
+        assert!((mirrored[J::RWristYaw.index()] + same[J::LWristYaw.index()]).abs() < 1e-3);
+    }
 }

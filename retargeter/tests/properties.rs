@@ -163,7 +163,9 @@ proptest! {
             (SkeletonJoint::RightHand, lift(rp.wrist.into())),
         ];
         let s = from_body_points(&points);
-        let pose = Retargeter::new(RetargetConfig::default()).retarget(&s, None);
+        // Held for a second: near a singular pose the yaw is blended in over frames.
+        let mut r = Retargeter::new(RetargetConfig::default());
+        let pose = (0..30).map(|_| r.retarget(&s, None)).last().unwrap();
         for (side, wanted, pts) in [(Side::Left, la, lp), (Side::Right, ra, rp)] {
             let got_angles = ArmAngles::from_pose(&pose, side);
             let got = chain::arm_points(&got_angles, side);

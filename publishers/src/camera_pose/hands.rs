@@ -3,27 +3,22 @@
 //! The glove classifier reads how much palm or back faces the camera; here the palm's
 //! normal is measured directly and turned into the robot's wrist yaw by Pepper's own
 //! chain (`gesticulate_runtime::pepper::chain`): the forearm link is built from the
-//! landmarks as the chain defines it (x along the forearm, z the elbow's bending axis,
-//! which for the left arm is forearm x upper arm), and the chain's
-//! [`wrist_yaw_towards`] gives the WristYaw that turns the back of the hand (the wrist
-//! frame's z) to where the landmarks say it faces. A nearly straight arm has no bending
-//! axis; there the reference leans on the shoulders' line (outward), which is where the
-//! bending axis lies for an arm hanging and bent forward, so the two agree where they
-//! meet.
+//! landmarks as the chain defines it ([`person_forearm_link`]: x along the forearm, z
+//! the elbow's bending axis, leaning on the shoulders' line for a nearly straight arm),
+//! and the chain's [`wrist_yaw_towards`] gives the WristYaw that turns the back of the
+//! hand (the wrist frame's z) to where the landmarks say it faces.
 //!
 //! The right arm is mirrored into a left one, measured with the same function, and its
 //! yaw mirrored back into RWristYaw's signs, so each observation carries the robot's own
 //! joint value, as the glove classifier's do. Index 0 is the person's left.
 
 use gesticulate_runtime::msg::{DominantColour, HandObservation, Hands};
-use gesticulate_runtime::pepper::chain::{self, forearm_rotation, wrist_yaw_towards};
+use gesticulate_runtime::pepper::chain::{self, person_forearm_link, wrist_yaw_towards};
 use gesticulate_runtime::pepper::{clamp_joint, PepperJoint};
 use nalgebra::Vector3;
 
 use super::landmarks::{index, passes, reject, unit, PoseLandmarks};
 
-/// Below this |sin| of the elbow's bend the bending axis gives way to the shoulders'.
-const STRAIGHT_ARM_SIN: f32 = 0.35;
 /// The palm is up when its normal's vertical part is at least this (about 50 degrees
 /// from straight up).
 const PALM_UP_MIN_Z: f32 = 0.64;
@@ -68,24 +63,16 @@ pub struct PalmReading {
 /// are degenerate (coincident points, the hand edge-on along the forearm).
 pub fn left_palm(arm: &ArmLandmarks) -> Option<PalmReading> {
     let forearm = unit(&(arm.wrist - arm.elbow))?;
-    let upper = unit(&(arm.elbow - arm.shoulder))?;
     // A left hand's back faces (index - wrist) x (pinky - wrist).
     let back = unit(&(arm.index - arm.wrist).cross(&(arm.pinky - arm.wrist)))?;
     let back_across = unit(&reject(&back, &forearm))?;
-    let bend = forearm.cross(&upper);
-    let bend_sin = bend.norm();
-    let outward = reject(&(arm.shoulder - arm.other_shoulder), &forearm);
-    let up = reject(&Vector3::z(), &forearm);
-    let straight_reference = unit(&outward).or_else(|| unit(&up))?;
-    let weight = (bend_sin / STRAIGHT_ARM_SIN).min(1.0);
-    let reference = match unit(&bend) {
-        Some(axis) => unit(&(axis * weight + straight_reference * (1.0 - weight)))
-            .unwrap_or(straight_reference),
-        None => straight_reference,
-    };
-    let reference = unit(&reject(&reference, &forearm))?;
     // The forearm link as the chain has it, and the chain's wrist joint turned back.
-    let forearm_link = forearm_rotation(&forearm.cast(), &reference.cast())?;
+    let forearm_link = person_forearm_link(
+        &(arm.elbow - arm.shoulder).cast(),
+        &forearm.cast(),
+        &(arm.shoulder - arm.other_shoulder).cast(),
+        &Vector3::z(),
+    )?;
     let wrist_yaw = wrist_yaw_towards(&forearm_link, &back_across.cast())? as f32;
     Some(PalmReading {
         wrist_yaw,

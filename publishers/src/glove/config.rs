@@ -43,8 +43,11 @@ pub struct GloveConfig {
     pub window_half_size_m: f32,
     /// Windows smaller than this half size (px) are too small to judge: confidence 0.
     pub min_window_half_size_px: f32,
-    /// Fraction of the window a fully turned glove side fills: the paper's normalising
-    /// constant N is this times the window's area.
+    /// Fraction of the window a glove side squarely facing the camera fills: the paper's
+    /// normalising constant N is this times the window's area, and a side seen at this
+    /// size reads as facing the camera (eq:hands' max/N = 1). The default, 0.35, is a
+    /// glove 8 cm in radius (a hand's size, and the synthetic camera's) in the default
+    /// 24 cm window.
     pub full_fraction: f32,
     /// Below this fraction of the window in either colour, the hand shows no colour.
     pub min_colour_fraction: f32,
@@ -68,7 +71,7 @@ impl Default for GloveConfig {
             },
             window_half_size_m: 0.12,
             min_window_half_size_px: 6.0,
-            full_fraction: 0.5,
+            full_fraction: 0.35,
             min_colour_fraction: 0.01,
             palm_up_max_back_ratio: 0.05,
             min_visible_fraction: 0.5,

@@ -3,9 +3,11 @@
 //! the hand's image position tells how far the wrist is turned.
 //!
 //! OpenCV does the image work: HSV conversion, `inRange` thresholds and `countNonZero`.
-//! The classifier turns the counts into the robot's wrist yaw itself (eq. 5,
-//! [`wrist_yaw_from_counts`]), so `gesticulate/hands` carries joint values and the
-//! retargeter only applies them. [`node`] binds it to the bus; [`config`] holds the
+//! The counts say how squarely the palm or the back faces the camera (eq. 5,
+//! [`palm_facing_from_counts`]); with the skeleton's arm, Pepper's chain turns that into
+//! the wrist yaw that points the palm the same way ([`left_wrist_yaw_for_glove`]), so
+//! `gesticulate/hands` carries joint values in the frame of the person's forearm and the
+//! retargeter re-solves them for the forearm the robot really has. [`node`] binds it to the bus; [`config`] holds the
 //! `[hands]` section. (The markerless source's glove-free hands are
 //! [`crate::camera_pose::hands`].)
 
@@ -19,44 +21,112 @@ use opencv::core::{Mat, MatTrait, MatTraitConst};
 use opencv::imgproc;
 
 use gesticulate_runtime::msg::{DominantColour, HandObservation, Hands, Intrinsics, Skeleton};
-use gesticulate_runtime::pepper::PepperJoint;
+use gesticulate_runtime::pepper::{chain, clamp_joint, PepperJoint};
 use gesticulate_runtime::skeleton::SkeletonJoint;
+use nalgebra::Vector3;
 
 pub use crate::image::{BgrView, ImageError};
 pub use config::{GloveConfig, HsvRange};
 
-/// The paper's eq. 5 for the left hand: with `max` the pixel count of the outstanding
-/// colour and `n` the normalising constant,
-/// yaw = max / N x maxWγ when the palm outstands, (max - N) / N x maxWγ otherwise.
-/// The palm outstands when its count is at least the back's (a tie goes to the palm);
-/// max / N is capped at 1 so the yaw stays within +-`max_wrist_yaw`. No colour at all
-/// (or N not positive) gives (0, None).
-pub fn wrist_yaw_from_counts(
-    palm: u32,
-    back: u32,
-    n: f32,
-    max_wrist_yaw: f32,
-) -> (f32, DominantColour) {
+/// How squarely the palm faces the camera, from the window's colour counts: the
+/// paper's `eq:hands` read as a physical quantity. With `max` the pixel count of the
+/// outstanding colour and `n` the normalising constant N, +max/N when the palm
+/// outstands (a tie goes to the palm) and -max/N when the back does, capped to [-1, 1]:
+/// +1 the palm squarely to the camera, -1 the back, 0 edge-on. That is the paper's sign
+/// convention (positive with the palm shown); its back branch, (max - N)/N, is 0 for the
+/// back squarely shown and is read as -max/N, so that both ends are the squarely shown
+/// sides. The paper's scale by maxWγ is left to the chain: the angle between the palm
+/// and the camera is acos of this ([`left_wrist_yaw_for_glove`]). No colour at all (or N
+/// not positive) gives (0, None).
+pub fn palm_facing_from_counts(palm: u32, back: u32, n: f32) -> (f32, DominantColour) {
     let usable_n = n > 0.0 && n.is_finite();
     if (palm == 0 && back == 0) || !usable_n {
         return (0.0, DominantColour::None);
     }
     if palm >= back {
-        (
-            (palm as f32 / n).min(1.0) * max_wrist_yaw,
-            DominantColour::Palm,
-        )
+        ((palm as f32 / n).min(1.0), DominantColour::Palm)
     } else {
-        (
-            ((back as f32 / n).min(1.0) - 1.0) * max_wrist_yaw,
-            DominantColour::Back,
-        )
+        (-(back as f32 / n).min(1.0), DominantColour::Back)
     }
 }
 
-/// The robot's maximum wrist yaw (LWristYaw's upper limit).
-pub fn max_wrist_yaw() -> f32 {
-    PepperJoint::LWristYaw.limit().upper
+/// [`palm_facing_from_counts`] of an observation [`classify_hand`] made with `cfg`.
+pub fn palm_facing(obs: &HandObservation, cfg: &GloveConfig) -> f32 {
+    let n = cfg.full_fraction * obs.window_area as f32;
+    palm_facing_from_counts(obs.palm_pixels, obs.back_pixels, n).0
+}
+
+/// A person's left arm (or a right one mirrored into a left) in the sensor's frame, the
+/// camera at the origin, metres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GloveArm {
+    pub shoulder: Vector3<f64>,
+    /// The other shoulder: the shoulders' line gives "outward".
+    pub other_shoulder: Vector3<f64>,
+    pub elbow: Vector3<f64>,
+    pub hand: Vector3<f64>,
+}
+
+impl GloveArm {
+    /// One arm of a skeleton, as a left arm (the right one mirrored); `None` when a joint
+    /// is missing.
+    pub fn from_skeleton(s: &Skeleton, right: bool) -> Option<Self> {
+        use SkeletonJoint::*;
+        let (sh, other, el, ha) = if right {
+            (RightShoulder, LeftShoulder, RightElbow, RightHand)
+        } else {
+            (LeftShoulder, RightShoulder, LeftElbow, LeftHand)
+        };
+        let get = |j| {
+            s.joint(j).map(|p| {
+                let v = Vector3::from(p).cast::<f64>();
+                if right {
+                    chain::mirror_y(&v)
+                } else {
+                    v
+                }
+            })
+        };
+        Some(Self {
+            shoulder: get(sh)?,
+            other_shoulder: get(other)?,
+            elbow: get(el)?,
+            hand: get(ha)?,
+        })
+    }
+}
+
+/// The LWristYaw, in the frame of the person's forearm ([`chain::person_forearm_link`],
+/// the meaning of a yaw on `gesticulate/hands`), that turns the palm the way the glove
+/// says it faces: at acos(`facing`) from the direction to the camera, about the forearm
+/// (of the two ways round, the one nearer the wrist's middle); with `palm_up` (only palm
+/// colour seen), up, as far as the forearm leaves "up" room (a hanging forearm cannot
+/// turn its palm up; there it stays towards the camera). So the sign of eq:hands lives
+/// in the chain: a palm shown turns the robot's palm to the camera, a back its back.
+/// `None` when the arm is degenerate or the hand is at the camera.
+pub fn left_wrist_yaw_for_glove(arm: &GloveArm, facing: f64, palm_up: bool) -> Option<f64> {
+    let link = chain::person_forearm_link(
+        &(arm.elbow - arm.shoulder),
+        &(arm.hand - arm.elbow),
+        &(arm.shoulder - arm.other_shoulder),
+        &Vector3::z(),
+    )?;
+    let along = link * Vector3::x();
+    let square = |v: Vector3<f64>| v - along * along.dot(&v);
+    let camera = square(-arm.hand).try_normalize(1e-9)?;
+    let yaw_for_palm = |normal: Vector3<f64>| chain::wrist_yaw_towards(&link, &-normal);
+    if palm_up {
+        let up = square(Vector3::z());
+        let room = up.norm().min(1.0);
+        let normal = up + camera * (1.0 - room);
+        return yaw_for_palm(normal.try_normalize(1e-9).unwrap_or(camera));
+    }
+    let f = facing.clamp(-1.0, 1.0);
+    let across = along.cross(&camera) * (1.0 - f * f).sqrt();
+    [camera * f + across, camera * f - across]
+        .into_iter()
+        .filter_map(yaw_for_palm)
+        .min_by(|a, b| a.abs().total_cmp(&b.abs()))
 }
 
 /// The pixels of an HSV image inside a range (255) or not (0).
@@ -113,11 +183,13 @@ pub fn window_half_size_px(intrinsics: &Intrinsics, depth_m: f32, cfg: &GloveCon
     }
 }
 
-/// Classifies one hand: the window of half side `window_half_size_px` around
-/// `centre_px` is cut to the image, thresholded, counted and turned into a wrist yaw by
-/// eq. 5 with N = `full_fraction` x the window's visible area, in the left hand's signs.
-/// A window outside the image (or mostly), too small, or with no colour gives
-/// confidence 0 (the counts are still reported).
+/// Classifies one hand's window: the window of half side `window_half_size_px` around
+/// `centre_px` is cut to the image, thresholded and counted; the dominant colour and
+/// palm-up follow eq:hands with N = `full_fraction` x the window's visible area
+/// ([`palm_facing`] reads how squarely). The window alone cannot say which way the
+/// forearm points, so `wrist_yaw` is left 0: [`classify_hands`] turns the facing into a
+/// yaw with the arm. A window outside the image (or mostly), too small, or with no
+/// colour gives confidence 0 (the counts are still reported).
 pub fn classify_hand(
     image: &BgrView<'_>,
     centre_px: [f32; 2],
@@ -165,8 +237,7 @@ pub fn classify_hand(
         return Ok(obs);
     }
     let n = cfg.full_fraction * visible;
-    let (yaw, dominant) = wrist_yaw_from_counts(palm, back, n, max_wrist_yaw());
-    obs.wrist_yaw = yaw;
+    let (_, dominant) = palm_facing_from_counts(palm, back, n);
     obs.dominant = dominant as u8;
     obs.palm_up = u8::from(
         dominant == DominantColour::Palm && back as f32 <= cfg.palm_up_max_back_ratio * palm as f32,
@@ -177,9 +248,11 @@ pub fn classify_hand(
 
 /// Classifies both hands of a skeleton in a frame. The window centre is the hand's
 /// pixel from the skeleton, or its position projected with the camera's intrinsics; its
-/// size scales with the hand's depth. The right hand's yaw is mirrored into
-/// RWristYaw's signs (eq. 5 is written for the left hand), so each observation carries
-/// the robot's own joint value. Index 0 is the person's left.
+/// size scales with the hand's depth. Each hand's facing becomes the robot's wrist yaw
+/// for that hand (its own joint's signs; the right arm is mirrored into a left one and
+/// back) with the arm's shoulders, elbow and hand ([`left_wrist_yaw_for_glove`]); a hand
+/// whose arm the skeleton lacks has confidence 0, since a yaw without the forearm says
+/// nothing physical. Index 0 is the person's left.
 pub fn classify_hands(
     image: &BgrView<'_>,
     intrinsics: &Intrinsics,
@@ -209,8 +282,21 @@ pub fn classify_hands(
         let Some(centre) = centre else { continue };
         let half = window_half_size_px(intrinsics, position[0], cfg);
         let mut obs = classify_hand(image, centre, half, cfg)?;
-        if joint == SkeletonJoint::RightHand {
-            obs.wrist_yaw = -obs.wrist_yaw;
+        let right = joint == SkeletonJoint::RightHand;
+        let yaw = GloveArm::from_skeleton(skeleton, right).and_then(|arm| {
+            left_wrist_yaw_for_glove(&arm, palm_facing(&obs, cfg) as f64, obs.palm_up != 0)
+        });
+        match yaw {
+            Some(y) if obs.confidence > 0.0 => {
+                let y = if right { -y } else { y };
+                let joint = if right {
+                    PepperJoint::RWristYaw
+                } else {
+                    PepperJoint::LWristYaw
+                };
+                obs.wrist_yaw = clamp_joint(joint, y as f32);
+            }
+            _ => obs.confidence = 0.0,
         }
         out.hands[i] = obs;
     }
@@ -222,23 +308,64 @@ mod tests {
     use super::*;
 
     #[test]
-    fn formula_matches_the_paper() {
-        let m = 1.8;
+    fn facing_reads_eq_hands_with_the_papers_sign() {
         assert_eq!(
-            wrist_yaw_from_counts(0, 0, 100.0, m),
+            palm_facing_from_counts(0, 0, 100.0),
             (0.0, DominantColour::None)
         );
-        let (y, d) = wrist_yaw_from_counts(50, 10, 100.0, m);
-        assert!((y - 0.9).abs() < 1e-6 && d == DominantColour::Palm);
-        let (y, d) = wrist_yaw_from_counts(10, 50, 100.0, m);
-        assert!((y + 0.9).abs() < 1e-6 && d == DominantColour::Back);
-        let (y, _) = wrist_yaw_from_counts(0, 100, 100.0, m);
-        assert!(y.abs() < 1e-6, "all back: yaw 0 by the formula");
-        assert_eq!(wrist_yaw_from_counts(500, 0, 100.0, m).0, m);
+        let (f, d) = palm_facing_from_counts(50, 10, 100.0);
+        assert!((f - 0.5).abs() < 1e-6 && d == DominantColour::Palm);
+        let (f, d) = palm_facing_from_counts(10, 50, 100.0);
+        assert!((f + 0.5).abs() < 1e-6 && d == DominantColour::Back);
+        assert_eq!(palm_facing_from_counts(0, 100, 100.0).0, -1.0, "all back");
+        assert_eq!(palm_facing_from_counts(500, 0, 100.0).0, 1.0);
         assert_eq!(
-            wrist_yaw_from_counts(30, 30, 100.0, m).1,
+            palm_facing_from_counts(30, 30, 100.0).1,
             DominantColour::Palm
         );
+    }
+
+    /// The back of the hand (wrist frame z) for a yaw in the person's forearm link.
+    fn back_for(arm: &GloveArm, yaw: f64) -> Vector3<f64> {
+        let link = chain::person_forearm_link(
+            &(arm.elbow - arm.shoulder),
+            &(arm.hand - arm.elbow),
+            &(arm.shoulder - arm.other_shoulder),
+            &Vector3::z(),
+        )
+        .unwrap();
+        link * (nalgebra::UnitQuaternion::from_axis_angle(&Vector3::x_axis(), yaw) * Vector3::z())
+    }
+
+    #[test]
+    fn the_glove_turns_the_palm_to_the_camera_or_up() {
+        // A left arm 2 m in front of the sensor (sensor frame: the person's forward is
+        // -x, their left -y), upper arm hanging, forearm `forearm` (sensor frame).
+        let arm = |forearm: Vector3<f64>| {
+            let shoulder = Vector3::new(2.0, -0.18, 0.0);
+            let elbow = shoulder - Vector3::z() * 0.28;
+            GloveArm {
+                shoulder,
+                other_shoulder: Vector3::new(2.0, 0.18, 0.0),
+                elbow,
+                hand: elbow + forearm.normalize() * 0.26,
+            }
+        };
+        let down = arm(Vector3::new(-0.2, 0.0, -1.0));
+        let to_camera = (-down.hand).normalize();
+        let palm = -back_for(&down, left_wrist_yaw_for_glove(&down, 1.0, false).unwrap());
+        assert!(palm.dot(&to_camera) > 0.95, "{palm:?}");
+        let back = back_for(&down, left_wrist_yaw_for_glove(&down, -1.0, false).unwrap());
+        assert!(back.dot(&to_camera) > 0.95, "{back:?}");
+        // Half turned: 60 degrees off the camera.
+        let half = -back_for(&down, left_wrist_yaw_for_glove(&down, 0.5, false).unwrap());
+        assert!((half.dot(&to_camera) - 0.5).abs() < 0.05, "{half:?}");
+        let forward = arm(Vector3::new(-1.0, 0.0, 0.0));
+        let palm = -back_for(
+            &forward,
+            left_wrist_yaw_for_glove(&forward, 1.0, true).unwrap(),
+        );
+        assert!(palm.z > 0.99, "palm up: {palm:?}");
     }
 
     #[test]

@@ -75,17 +75,7 @@ pub fn symmetric(upper: [f32; 3], forearm: [f32; 3]) -> Skeleton {
 }
 
 /// The skeleton seen in a mirror: left and right swapped, y negated, head yaw and roll
-/// negated.
+/// negated (the retargeter's own mirror mode).
 pub fn mirrored(s: &Skeleton) -> Skeleton {
-    let mut m = *s;
-    for j in SkeletonJoint::ALL {
-        let (i, k) = (j.index(), j.mirror().index());
-        let p = s.position[i];
-        m.position[k] = [p[0], -p[1], p[2]];
-        m.confidence[k] = s.confidence[i];
-        m.pixel[k] = s.pixel[i];
-    }
-    let o = s.head_orientation;
-    m.head_orientation = [-o[0], o[1], -o[2]];
-    m
+    gesticulate_retargeter::mirror::mirrored_skeleton(s)
 }

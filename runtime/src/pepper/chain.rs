@@ -282,6 +282,43 @@ pub fn wrist_yaw_towards(forearm: &UnitQuaternion<f64>, back: &Vector3<f64>) -> 
     (b.y.hypot(b.z) > 1e-9).then(|| (-b.y).atan2(b.z))
 }
 
+/// Below this |sin| of a person's elbow bend, [`person_forearm_link`] leans its bending
+/// axis towards the outward reference (fully at a straight arm).
+pub const STRAIGHT_ARM_SIN: f64 = 0.35;
+
+/// The forearm link (as [`forearm_rotation`] builds it) of a person's **left** arm, or a
+/// right one mirrored into a left: x along `forearm` (elbow to wrist), z the elbow's
+/// bending axis, forearm x upper arm. A nearly straight arm has no bending axis; below
+/// [`STRAIGHT_ARM_SIN`] it blends into `outward` (the side away from the body, e.g. the
+/// other shoulder to this one), which is where the bending axis lies for an arm hanging
+/// and bent forward, so the two agree where they meet; `up` stands in when `outward` is
+/// along the forearm. Any right-handed frame (the sensor's, the body's); `None` when
+/// the directions are degenerate.
+///
+/// It is the frame in which the hand sources state a wrist yaw: a yaw `w` on
+/// `gesticulate/hands` means the back of the hand faces `link * Rx(w) * z`, the robot's
+/// WristYaw for a forearm posed as the person's; the retargeter turns that direction
+/// into its own WristYaw with [`wrist_yaw_towards`] on the forearm it really has.
+pub fn person_forearm_link(
+    upper: &Vector3<f64>,
+    forearm: &Vector3<f64>,
+    outward: &Vector3<f64>,
+    up: &Vector3<f64>,
+) -> Option<UnitQuaternion<f64>> {
+    let x = forearm.try_normalize(1e-9)?;
+    let u = upper.try_normalize(1e-9)?;
+    let square = |v: &Vector3<f64>| (v - x * x.dot(v)).try_normalize(1e-9);
+    let straight_reference = square(outward).or_else(|| square(up))?;
+    let bend = x.cross(&u);
+    let weight = (bend.norm() / STRAIGHT_ARM_SIN).min(1.0);
+    let reference = match bend.try_normalize(1e-9) {
+        Some(axis) => square(&(axis * weight + straight_reference * (1.0 - weight)))
+            .unwrap_or(straight_reference),
+        None => straight_reference,
+    };
+    forearm_rotation(&x, &reference)
+}
+
 /// Points of the head, torso frame, metres.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HeadPoints {
