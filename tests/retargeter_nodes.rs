@@ -218,7 +218,7 @@ fn gloves_turn_the_robots_palms_as_the_persons() {
                 let towards = if palm_up {
                     Vector3::z()
                 } else {
-                    (camera_body - Vector3::new(h[0], h[1], h[2]).cast()).normalize()
+                    (camera_body - Vector3::new(h[0], h[1], h[2]).cast::<f64>()).normalize()
                 };
                 towards * shown
             });
