@@ -11,6 +11,7 @@
 //! [`cli`] (arguments, config, the Zenoh config) and `node` (the session and threads).
 
 pub mod cli;
+pub mod diagnose;
 mod node;
 pub mod peers;
 pub mod plan;

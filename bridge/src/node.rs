@@ -51,6 +51,8 @@ struct Shared {
     stop: Arc<AtomicBool>,
     failure: Arc<Mutex<Option<anyhow::Error>>>,
     plan: Arc<Plan>,
+    /// The Zenoh config's root CA file, named when a listener's certificate is refused.
+    root_ca: Option<String>,
 }
 
 impl Shared {
@@ -104,6 +106,16 @@ fn short(service: Bridged) -> &'static str {
 /// Runs the bridge until SIGINT/SIGTERM or a failure.
 pub fn run(plan: &Plan, config: zenoh::Config) -> anyhow::Result<()> {
     let own = own_graph();
+    // Zenoh reports a refused certificate or login only at debug level: watched, so the
+    // retry message below can name it.
+    gesticulate_runtime::log::watch("zenoh", crate::diagnose::watch_zenoh);
+    let root_ca = config
+        .get_json("transport/link/tls/root_ca_certificate")
+        .ok()
+        .and_then(|v| {
+            let v = v.trim();
+            Some(v.strip_prefix('"')?.strip_suffix('"')?.to_string())
+        });
     let session = zenoh::open(config)
         .wait()
         .map_err(|e| anyhow::anyhow!("cannot open the Zenoh session: {e}"))?;
@@ -123,6 +135,7 @@ pub fn run(plan: &Plan, config: zenoh::Config) -> anyhow::Result<()> {
         stop: Arc::new(AtomicBool::new(false)),
         failure: Arc::new(Mutex::new(None)),
         plan: Arc::new(plan.clone()),
+        root_ca,
     };
     let _answer = answer_hellos(&shared)?;
     let mut threads = vec![shared.spawn("bridge handshake".into(), handshake)?];
@@ -215,10 +228,17 @@ fn handshake(shared: Shared) -> anyhow::Result<()> {
                 && last_report.is_none_or(|t| t.elapsed() > REPORT_EVERY)
             {
                 let targets: Vec<&str> = plan.connect.iter().map(|e| e.text.as_str()).collect();
-                warn!(
-                    "no bridge answers at {} yet; retrying (every 0.5 s at most)",
-                    targets.join(", ")
-                );
+                match crate::diagnose::take_latest().filter(|p| targets.contains(&p.endpoint())) {
+                    Some(problem) => warn!(
+                        "no bridge answers at {} yet: {}; retrying (every 0.5 s at most)",
+                        problem.endpoint(),
+                        problem.explain(shared.root_ca.as_deref())
+                    ),
+                    None => warn!(
+                        "no bridge answers at {} yet; retrying (every 0.5 s at most)",
+                        targets.join(", ")
+                    ),
+                }
                 last_report = Some(Instant::now());
             }
         } else {
