@@ -13,6 +13,7 @@ use gesticulate_naoqi_sink::config::SinkConfig;
 use gesticulate_naoqi_sink::naoqi::{NaoqiOptions, NaoqiRobot};
 use gesticulate_naoqi_sink::node::Sink;
 use gesticulate_naoqi_sink::robot::Robot;
+use gesticulate_qi::CertificateCheck;
 use gesticulate_runtime::clock::monotonic_ns;
 use gesticulate_runtime::pepper::{PepperJoint, REST_POSE};
 use gesticulate_runtime::{
@@ -48,6 +49,7 @@ fn a_stop_holds_the_robot_then_sends_it_to_rest() {
         url: fake.url.clone(),
         password: None,
         dry_run: false,
+        certificate: CertificateCheck::AcceptAny,
     })
     .unwrap();
     robot.prepare().unwrap();
