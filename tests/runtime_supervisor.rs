@@ -308,18 +308,34 @@ fn a_restarted_recorder_continues_the_recording_in_segments() {
         gesticulate_runtime::mcap_io::check_framing(&bytes)
             .unwrap_or_else(|e| panic!("{}: {e}", s.display()));
     }
+    // Each segment holds its own stretch of the run (a restarted recorder that started its
+    // file over would leave the first one empty or overwritten), later segments later.
+    let per_segment: Vec<Vec<u64>> = segments
+        .iter()
+        .map(|s| {
+            gesticulate_runtime::mcap_io::read_file_messages(s)
+                .unwrap()
+                .iter()
+                .map(|m| m.json["header"]["seq"].as_u64().expect("a header seq"))
+                .collect()
+        })
+        .collect();
+    for (k, seqs) in per_segment.iter().enumerate() {
+        // A segment covers at least its flushed second at 50 Hz, less the restart.
+        assert!(seqs.len() > 20, "segment {k} holds {} messages", seqs.len());
+    }
     let messages = gesticulate_runtime::mcap_io::read_messages(&output).unwrap();
     let seqs: Vec<u64> = messages
         .iter()
         .map(|m| m.json["header"]["seq"].as_u64().expect("a header seq"))
         .collect();
+    assert_eq!(
+        seqs,
+        per_segment.concat(),
+        "the recording reads as its segments in turn"
+    );
     assert!(
         seqs.windows(2).all(|w| w[0] < w[1]),
         "in order across segments"
     );
-    // About 4.5 s at 50 Hz, less what each kill cost (an unflushed second at most, and the
-    // restart): the first segment is not overwritten.
-    assert!(seqs.len() > 100, "{} messages", seqs.len());
-    let span = seqs.last().unwrap() - seqs.first().unwrap();
-    assert!(span > 150, "the recording spans the run: seq {seqs:?}");
 }
