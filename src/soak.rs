@@ -414,7 +414,12 @@ pub fn robot_figures(calls: &[Json], from_s: f64, to_s: f64) -> RobotFigures {
                 if !(fraction > 0.0 && fraction <= 1.0) {
                     f.over_speed += 1;
                 }
-                check_motion(&sent, &pose, &mut f);
+                // The robot moves from where it is (the stand-in records that), else from
+                // where it was last sent.
+                let here = numbers(&call["start"]);
+                let from: [f64; PEPPER_JOINTS] =
+                    std::array::from_fn(|j| here.get(j).copied().flatten().unwrap_or(sent[j]));
+                check_motion(&from, &pose, &mut f);
                 sent = pose;
                 motions.push(Motion {
                     t,

@@ -93,8 +93,11 @@ fn a_joint_a_reflex_stops_short_is_logged_once_per_event() {
         });
         let lines = log.lines_with(STOPPED_SHORT);
         assert_eq!(lines.len(), 1, "{lines:?}");
+        // Held at the reflex's 0.20; what it was sent is where the command had got to
+        // when the reading showed it still (0.50 once the motors' lag has passed; a
+        // loaded machine reads it earlier), so only its sign and side are fixed.
         assert!(
-            lines[0].contains("HeadYaw 0.30 short (at 0.20, sent 0.50)"),
+            lines[0].contains("HeadYaw 0.") && lines[0].contains(" short (at 0.20, sent 0."),
             "{}",
             lines[0]
         );

@@ -176,7 +176,11 @@ class ALMotion:
     def setAngles(self, names, angles, fraction_max_speed):
         # A streamed pose takes over from an interpolation on the same joints.
         self._stop_task()
-        record("ALMotion", "setAngles", names, angles, fraction_max_speed)
+        # Where the robot was when the pose came: it moves from there, as a real one does.
+        with self.lock:
+            start = self._angles_locked()
+        record("ALMotion", "setAngles", names, angles, fraction_max_speed,
+               start=[start.get(n, 0.0) for n in JOINTS])
         names = [names] if isinstance(names, str) else names
         angles = [angles] if not isinstance(angles, (list, tuple)) else angles
         with self.lock:
