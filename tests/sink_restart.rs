@@ -48,6 +48,8 @@ fn node_pid(parent: u32, role: &str) -> Option<u32> {
 struct Graph {
     process: StopOnDrop,
     ready: Arc<AtomicUsize>,
+    /// Lines of the sink's readback saying the robot stopped short of its commands.
+    stopped_short: Arc<AtomicUsize>,
 }
 
 impl Graph {
@@ -103,17 +105,25 @@ restart = "on-failure"
             .unwrap(),
     );
     let ready = Arc::new(AtomicUsize::new(0));
+    let stopped_short = Arc::new(AtomicUsize::new(0));
     let lines = support::lines_of(process.child().stderr.take().unwrap());
-    let counter = ready.clone();
+    let (counter, short) = (ready.clone(), stopped_short.clone());
     std::thread::spawn(move || {
         for line in lines {
             eprintln!("{line}");
             if line.starts_with("[sink]") && line.contains("sink ready") {
                 counter.fetch_add(1, Ordering::SeqCst);
             }
+            if line.starts_with("[sink]") && line.contains("stopped short") {
+                short.fetch_add(1, Ordering::SeqCst);
+            }
         }
     });
-    Graph { process, ready }
+    Graph {
+        process,
+        ready,
+        stopped_short,
+    }
 }
 
 fn sigkill(pid: u32) {
@@ -212,6 +222,14 @@ fn a_sink_killed_mid_sentence_finishes_it_and_the_robot_is_restored() {
             "ends at rest: {end:?}"
         );
     }
+
+    // The stand-in follows every command: a sink that resumed on it, timing what it sent
+    // from the right clock, sees nothing stopped short.
+    assert_eq!(
+        graph.stopped_short.load(Ordering::SeqCst),
+        0,
+        "readback false alarms"
+    );
 
     // Stopped (SIGTERM): the robot's own settings are back.
     terminate(graph);

@@ -247,6 +247,13 @@ impl Sink {
     /// utterance in progress, resumed from where the robot is or, if it is over, ended
     /// with its done event now.
     pub fn recover(&mut self, state: StateFile, now_ns: u64, out: &mut dyn Outbox) {
+        // The robot's clock set before anything is sent: a trajectory resumed below is
+        // timed from now, not from 0 (the readback then took it to have ended long ago and
+        // reported every joint on its way as stopped short). A failure shows on the loop's
+        // next tick.
+        if let Err(e) = self.robot.tick(now_ns) {
+            tracing::debug!("robot tick before recovery: {e}");
+        }
         if let Ok(pose) = self.robot.current_pose() {
             // A restart while imitating streams on from where the robot is, not from rest.
             self.last_command = safe_pose(&pose).0;

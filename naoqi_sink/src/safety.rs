@@ -507,6 +507,20 @@ mod tests {
     }
 
     #[test]
+    fn a_forearm_swung_through_the_hips_goes_round_to_rest() {
+        // From a run of the sink: the right elbow's yaw at -1.85 with the forearm bent;
+        // turned straight to rest's 1.22 the hand passes through the hips.
+        let start = [
+            1.33, 0.17, 0.05, 0.83, 1.96, -0.23, -1.19, 0.85, 1.11, -0.08, -1.85, 0.78, -0.65, 0.52,
+        ];
+        assert!(!self_collision::motion_is_safe(&start, &REST_POSE));
+        let rest = crate::slicing::rest_trajectory(&start, 0.15, 25.0);
+        let f = filter_trajectory(&start, &rest, 0.15);
+        assert_eq!(f.avoided_collisions, 0);
+        assert_eq!(f.trajectory.poses.last(), Some(&REST_POSE));
+    }
+
+    #[test]
     fn rest_and_arms_raised_forward_pass_unchanged() {
         let forward = arms([0.0, 0.00873, 0.0, -0.00873], true);
         assert!(!independent::overlaps(&forward));
@@ -581,6 +595,20 @@ mod tests {
             let twice = filter_trajectory(&REST_POSE, &f.trajectory, cap);
             prop_assert_eq!(twice.avoided_collisions, 0);
             prop_assert_eq!(&twice.trajectory, &f.trajectory);
+        }
+
+        #[test]
+        fn the_move_to_rest_reaches_rest_from_anywhere_clear(start in pose_in_limits()) {
+            // Straight, about one in ten of these passes through the body (an elbow's yaw
+            // swinging the forearm through the hips): the filter stopped it short and the
+            // robot stayed there. The move goes round, so the filter has nothing to do.
+            prop_assume!(self_collision::clearance(&start) >= self_collision::MARGIN_M);
+            let rest = crate::slicing::rest_trajectory(&start, 0.15, 25.0);
+            let f = filter_trajectory(&start, &rest, 0.15);
+            prop_assert_eq!(f.avoided_collisions, 0);
+            prop_assert_eq!(f.clamped_total(), 0);
+            prop_assert_eq!(f.trajectory.poses.last(), Some(&REST_POSE));
+            prop_assert_eq!(independent::colliding_points(&start, &f.trajectory.poses), 0);
         }
     }
 }

@@ -370,6 +370,69 @@ pub fn avoid(prev: &JointPose, wanted: &JointPose) -> (JointPose, bool) {
     (q, q != *wanted)
 }
 
+/// How far out each shoulder rolls, at least, on a detour of [`route`], rad: the upper
+/// arm a hand's width from the chest and hips.
+const DETOUR_SHOULDER_ROLL: f32 = 0.3;
+
+/// `pose` with both elbows straight (as far as their limits let them): the forearm then
+/// lies along the upper arm, so turning the elbow's yaw or the shoulder swings the hand
+/// through no more than the arm's own width.
+fn elbows_straight(pose: &JointPose) -> JointPose {
+    let mut p = *pose;
+    // Pepper's left ElbowRoll bends negative, the right positive: straight is the
+    // limit nearest 0 on each side.
+    p[PepperJoint::LElbowRoll.index()] = PepperJoint::LElbowRoll.limit().upper;
+    p[PepperJoint::RElbowRoll.index()] = PepperJoint::RElbowRoll.limit().lower;
+    p
+}
+
+/// `pose` with both upper arms rolled out from the body by at least
+/// [`DETOUR_SHOULDER_ROLL`].
+fn shoulders_out(pose: &JointPose) -> JointPose {
+    let mut p = *pose;
+    let (left, right) = (
+        PepperJoint::LShoulderRoll.index(),
+        PepperJoint::RShoulderRoll.index(),
+    );
+    p[left] = p[left].max(DETOUR_SHOULDER_ROLL);
+    p[right] = p[right].min(-DETOUR_SHOULDER_ROLL);
+    p
+}
+
+/// The poses to pass through, in order, on a way from `from` to `to` (`to` last, `from`
+/// not included) that brings no two parts of the body together, each leg a straight
+/// joint-space motion [`motion_is_safe`] allows. The straight way when it is safe; else a
+/// detour: straighten the elbows, move the arms, bend them again, with the upper arms
+/// rolled out from the body first if that is what it takes.
+///
+/// Why: [`avoid`] keeps each step safe by stopping short, so a straight move that passes
+/// through the body (a hand turned through the hips on its way to rest, the elbow's yaw
+/// swinging a bent forearm) ends short of where it was going, and the robot would stay
+/// there. This is the way round. When no detour is safe either, the straight way (the
+/// filter then does what it can).
+pub fn route(from: &JointPose, to: &JointPose) -> Vec<JointPose> {
+    let straight_out = |p: &JointPose| shoulders_out(&elbows_straight(p));
+    let detours = [
+        vec![*to],
+        vec![elbows_straight(from), elbows_straight(to), *to],
+        vec![
+            shoulders_out(from),
+            straight_out(from),
+            straight_out(to),
+            *to,
+        ],
+    ];
+    detours
+        .into_iter()
+        .find(|legs| {
+            std::iter::once(from)
+                .chain(legs.iter())
+                .zip(legs.iter())
+                .all(|(a, b)| motion_is_safe(a, b))
+        })
+        .unwrap_or_else(|| vec![*to])
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -21,6 +21,7 @@ use gesticulate_runtime::{Unit, PEPPER_JOINTS, UNIT_POSES};
 
 use crate::robot::Trajectory;
 use crate::safety::{sanitize_speed_cap, JointPose};
+use crate::self_collision;
 
 /// Settings of the time-slicer.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -209,7 +210,9 @@ pub fn time_slice(start: &JointPose, units: &[Unit], settings: &SliceSettings) -
 
 /// A gentle move from `start` to [`REST_POSE`] at `speed_fraction` of each joint's max
 /// velocity (smoothstep, so the peak is that fraction), at least half a second, sampled
-/// at the pose rate. Used after an utterance, on a lost upstream and on exit.
+/// at the pose rate. Used after an utterance, on a lost upstream and on exit. It goes the
+/// way round the body ([`self_collision::route`]) where the straight way passes through
+/// it: the robot must reach rest, not stop short of it on the safety filter.
 pub fn rest_trajectory(start: &JointPose, speed_fraction: f32, pose_rate_hz: f32) -> Trajectory {
     let settings = SliceSettings {
         pose_rate_hz,
@@ -217,12 +220,31 @@ pub fn rest_trajectory(start: &JointPose, speed_fraction: f32, pose_rate_hz: f32
         speed_cap: speed_fraction,
     };
     let rate = pose_rate_hz.max(1.0);
-    let steps = fade_poses(start, &REST_POSE, &settings).max((rate * 0.5).ceil() as usize);
+    let waypoints = self_collision::route(start, &REST_POSE);
+    let legs: Vec<usize> = std::iter::once(start)
+        .chain(&waypoints)
+        .zip(&waypoints)
+        .map(|(a, b)| fade_poses(a, b, &settings))
+        .collect();
+    // The half-second floor is for the whole move, stretched over its legs.
+    let floor = (rate * 0.5).ceil() as usize;
+    let total: usize = legs.iter().sum();
+    let stretch = (floor as f32 / total.max(1) as f32).max(1.0);
     let mut t = Trajectory::default();
-    for k in 1..=steps {
-        let w = smoothstep(k as f32 / steps as f32);
-        t.times.push(k as f32 / rate);
-        t.poses.push(lerp_pose(start, &REST_POSE, w));
+    let mut from = *start;
+    for (to, steps) in waypoints.iter().zip(legs) {
+        let steps = (steps as f32 * stretch).ceil() as usize;
+        for k in 1..=steps {
+            let w = smoothstep(k as f32 / steps as f32);
+            t.times.push((t.times.len() + 1) as f32 / rate);
+            // The leg's end exactly, not as rounded by the blend.
+            t.poses.push(if k == steps {
+                *to
+            } else {
+                lerp_pose(&from, to, w)
+            });
+        }
+        from = *to;
     }
     t
 }
