@@ -105,9 +105,9 @@ fn skeleton_ports(args: &SkeletonArgs) -> anyhow::Result<Ports> {
     Ok(match plan.source {
         // The markerless source reads frames and gives glove-free wrist yaws as well.
         SkeletonSourceKind::CameraPose => ports.reads(CAMERA).writes(HANDS.name),
-        SkeletonSourceKind::Replay | SkeletonSourceKind::Udp | SkeletonSourceKind::Synthetic => {
-            ports
-        }
+        // A recording's hand joints (Kinect v2's HandTip and Thumb) become hands too.
+        SkeletonSourceKind::Replay => ports.writes(HANDS.name),
+        SkeletonSourceKind::Udp | SkeletonSourceKind::Synthetic => ports,
     })
 }
 

@@ -1,14 +1,14 @@
 //! `gesticulate dataset` on a small pose CSV: the shape of the units file, the split
 //! into training and held-out units, and the sidecar.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
 use gesticulate_publishers::csv::SkeletonFrame;
 use gesticulate_publishers::recording::load_recording;
 use gesticulate_retargeter::{RetargetConfig, Retargeter};
 use gesticulate_runtime::mcap_io::McapWriter;
-use gesticulate_runtime::pepper::PEPPER_JOINTS;
+use gesticulate_runtime::pepper::{PepperJoint, PEPPER_JOINTS};
 use gesticulate_runtime::{services, Header, Pose};
 
 const EXE: &str = env!("CARGO_BIN_EXE_gesticulate");
@@ -131,4 +131,108 @@ fn an_mcap_recording_makes_the_same_units_as_its_source() {
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("from-poses.json")).unwrap())
             .unwrap();
     assert_eq!(sidecar["sources"][0]["format"], "mcap-pose");
+}
+
+/// Units of `inputs` (Kinect recordings) by `gesticulate dataset`, with its sidecar.
+fn units_of(inputs: &[PathBuf], dir: &Path, name: &str) -> (Vec<f32>, serde_json::Value) {
+    let output = dir.join(format!("{name}.npy"));
+    let mut command = Command::new(EXE);
+    command.arg("dataset");
+    for input in inputs {
+        command.arg("--input").arg(input);
+    }
+    let status = command.arg("--output").arg(&output).status().unwrap();
+    assert!(status.success(), "dataset of {inputs:?}");
+    let units = gesticulate_generator::npy::read(&output).unwrap();
+    let sidecar =
+        serde_json::from_str(&std::fs::read_to_string(output.with_extension("json")).unwrap())
+            .unwrap();
+    (units.data, sidecar)
+}
+
+fn joint_values(units: &[f32], joint: PepperJoint) -> Vec<f32> {
+    units
+        .chunks(PEPPER_JOINTS)
+        .map(|pose| pose[joint.index()])
+        .collect()
+}
+
+#[test]
+fn laban_units_turn_their_wrists_and_the_talk_leaves_them_unobserved() {
+    let data = Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/data/kinect-v2");
+    let talk = data.join("krajjat/sequence_ainhoa_trimmed.tsv");
+    let laban: Vec<_> = std::fs::read_dir(data.join("laban"))
+        .map(|d| {
+            let mut v: Vec<_> = d
+                .flatten()
+                .map(|e| e.path())
+                .filter(|p| p.extension().is_some_and(|x| x == "csv"))
+                .collect();
+            v.sort();
+            v
+        })
+        .unwrap_or_default();
+    if laban.is_empty() || !talk.exists() {
+        eprintln!("no recordings at {}: skipped", data.display());
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    // The six gestures together (in one of them a hand only hangs while the other waves).
+    let (units, sidecar) = units_of(&laban, dir.path(), "laban");
+    assert!(!units.is_empty());
+    for wrist in [PepperJoint::LWristYaw, PepperJoint::RWristYaw] {
+        let observed: Vec<f64> = joint_values(&units, wrist)
+            .into_iter()
+            .filter(|v| !v.is_nan())
+            .map(f64::from)
+            .collect();
+        assert!(!observed.is_empty(), "{} never observed", wrist.name());
+        let mean = observed.iter().sum::<f64>() / observed.len() as f64;
+        let std = (observed.iter().map(|v| (v - mean).powi(2)).sum::<f64>()
+            / observed.len() as f64)
+            .sqrt();
+        assert!(std >= 0.1, "{} std {std}", wrist.name());
+    }
+    // No Kinect gives a head orientation: HeadYaw is NaN, and the sidecar says so.
+    assert!(joint_values(&units, PepperJoint::HeadYaw)
+        .iter()
+        .all(|v| v.is_nan()));
+    for k in 0..laban.len() {
+        assert_eq!(
+            sidecar["sources"][k]["unobserved_joints"],
+            serde_json::json!(["HeadYaw"])
+        );
+    }
+    let (units, sidecar) = units_of(std::slice::from_ref(&talk), dir.path(), "talk");
+    assert!(units.len() > 100 * PEPPER_JOINTS);
+    for wrist in [PepperJoint::LWristYaw, PepperJoint::RWristYaw] {
+        assert!(
+            joint_values(&units, wrist).iter().all(|v| v.is_nan()),
+            "{}: never 0",
+            wrist.name()
+        );
+    }
+    assert_eq!(
+        sidecar["sources"][0]["unobserved_joints"],
+        serde_json::json!(["HeadYaw", "LWristYaw", "RWristYaw"])
+    );
+    // The other joints are observed: finite everywhere.
+    assert!(joint_values(&units, PepperJoint::LShoulderPitch)
+        .iter()
+        .all(|v| v.is_finite()));
+
+    // Training reads the unobserved joints as missing stand-ins, and says so.
+    let out = Command::new(EXE)
+        .args(["train", "--epochs", "1", "--input"])
+        .arg(dir.path().join("talk.npy"))
+        .arg("--output")
+        .arg(dir.path().join("talk.onnx"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("did not observe") && stderr.contains("LWristYaw"),
+        "{stderr}"
+    );
 }

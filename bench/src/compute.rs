@@ -97,6 +97,60 @@ pub fn waving_person(phase: f32, intrinsics: &Intrinsics) -> Skeleton {
     skeleton
 }
 
+/// The retargeter's motion filter's delay in live imitation (default settings): a person
+/// waving at 1 Hz, seen at 30 Hz with 5 mm of sensor jitter on the hands; each crossing
+/// of ShoulderPitch's mid level, filtered, against the same crossing unfiltered and
+/// without jitter. Recorded in the histogram as nanoseconds of delay, one a crossing.
+fn filter_delay(profile: Profile, intrinsics: &Intrinsics) -> Compute {
+    use gesticulate_retargeter::quality::crossing_delays;
+    const RATE_HZ: f64 = 30.0;
+    const WAVE_HZ: f64 = 1.0;
+    let seconds = match profile {
+        Profile::Full => 300,
+        Profile::Quick => 60,
+        Profile::Tiny => 5,
+    };
+    let mut live = Retargeter::new(RetargetConfig::default());
+    let mut raw_config = RetargetConfig::default();
+    raw_config.smoothing.enabled = false;
+    let mut person = Retargeter::new(raw_config);
+    let joint = gesticulate_runtime::PepperJoint::LShoulderPitch.index();
+    let mut jitter = 0x2545_f491_4f6c_dd1du64;
+    let (mut times, mut reference, mut output) = (Vec::new(), Vec::new(), Vec::new());
+    for i in 0..(seconds as f64 * RATE_HZ) as u64 {
+        let t = i as f64 / RATE_HZ;
+        let phase = (std::f64::consts::TAU * WAVE_HZ * t) as f32;
+        let mut clean = waving_person(phase, intrinsics);
+        clean.header.capture_ns = (t * 1e9) as u64 + 1;
+        let mut seen = clean;
+        for hand in [SkeletonJoint::LeftHand, SkeletonJoint::RightHand] {
+            for axis in 0..3 {
+                // xorshift: +-5 mm, the same every run.
+                jitter ^= jitter << 13;
+                jitter ^= jitter >> 7;
+                jitter ^= jitter << 17;
+                let u = (jitter >> 11) as f64 / (1u64 << 53) as f64;
+                seen.position[hand.index()][axis] += (0.01 * (u - 0.5)) as f32;
+            }
+        }
+        times.push(t);
+        reference.push(person.retarget(&clean, None)[joint] as f64);
+        output.push(live.retarget(&seen, None)[joint] as f64);
+    }
+    let mut histogram = Histogram::<u64>::new_with_bounds(1, 100_000_000_000, 3)
+        .expect("1..100 s at 3 significant digits is a valid histogram");
+    for d in crossing_delays(&times, &reference, &output) {
+        histogram.saturating_record(((d * 1e9) as u64).max(1));
+    }
+    Compute {
+        name: format!(
+            "retarget filter delay (not a call: {WAVE_HZ} Hz wave at {RATE_HZ} Hz, 5 mm jitter, one a crossing)"
+        ),
+        time: Percentiles::of(&histogram),
+        per_second: None,
+    }
+}
+
 /// Units for the time-slicer when no model is at hand: gentle sinusoids around rest.
 fn synthetic_units(count: usize) -> Vec<Unit> {
     (0..count)
@@ -129,6 +183,8 @@ pub fn run(profile: Profile) -> anyhow::Result<Vec<Compute>> {
         })?,
         per_second: None,
     });
+
+    results.push(filter_delay(profile, &intrinsics));
 
     // A mid-grey frame: the classifier's work (window cut, HSV, two thresholds, counts)
     // does not depend on the colours in it.

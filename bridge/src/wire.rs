@@ -151,6 +151,7 @@ wire_struct!(HandObservation {
     window_area,
     dominant,
     palm_up,
+    source,
     _pad,
 });
 wire_struct!(Hands { header, hands });

@@ -144,17 +144,19 @@ pub struct DatasetArgs {
 }
 
 /// Loads a recording as poses: pose CSV and an MCAP's poses as they are, anything else
-/// through the importers and the retargeter (default settings, no hands: wrist yaws
-/// hold).
+/// through the importers and the retargeter with `retarget` (the live retargeter's
+/// `[retarget]` settings, so the robot learns what it would imitate) and the recording's
+/// hands; a joint it does not observe is NaN (see `recordings::retarget`).
 pub fn load_poses(
     path: &Path,
     format: Option<InputFormat>,
+    retarget: &RetargetSettings,
 ) -> anyhow::Result<(Vec<TimedPose>, String)> {
     if format.is_none_or(|f| f == InputFormat::Mcap)
         && gesticulate_runtime::mcap_io::file_is_mcap(path)
             .with_context(|| format!("cannot read {}", path.display()))?
     {
-        return mcap_poses(path);
+        return mcap_poses(path, retarget);
     }
     let is_pose_csv = match format {
         Some(f) => f == InputFormat::PoseCsv,
@@ -176,7 +178,7 @@ pub fn load_poses(
     }
     #[cfg(feature = "recordings")]
     {
-        recordings::load_retargeted(path, format)
+        recordings::load_retargeted(path, format, retarget)
     }
     #[cfg(not(feature = "recordings"))]
     {
@@ -189,7 +191,10 @@ pub fn load_poses(
 
 /// The poses of an MCAP recording, read once: its `gesticulate/pose` channel as it is,
 /// timed by capture times, or else its skeletons, retargeted.
-fn mcap_poses(path: &Path) -> anyhow::Result<(Vec<TimedPose>, String)> {
+fn mcap_poses(
+    path: &Path,
+    retarget: &RetargetSettings,
+) -> anyhow::Result<(Vec<TimedPose>, String)> {
     use gesticulate_runtime::{mcap_io, services, Pose};
     let messages = mcap_io::read_messages(path)?;
     match mcap_io::timed::<Pose>(&messages, path, services::POSE.name) {
@@ -205,7 +210,7 @@ fn mcap_poses(path: &Path) -> anyhow::Result<(Vec<TimedPose>, String)> {
             #[cfg(feature = "recordings")]
             {
                 let frames = gesticulate_publishers::recording::mcap_frames(&messages, path)?;
-                Ok((recordings::retarget(&frames), "Mcap".into()))
+                Ok((recordings::retarget(&frames, None, retarget), "Mcap".into()))
             }
             #[cfg(not(feature = "recordings"))]
             {
@@ -237,22 +242,28 @@ pub fn dataset(args: DatasetArgs) -> anyhow::Result<()> {
     options.holdout.extend(args.holdout);
     options.mirror |= args.mirror;
     options.validate()?;
+    let retarget = retarget_settings(args.config.as_deref())?;
     let mut data = Dataset::default();
     for input in &args.input {
-        let (poses, format) = load_poses(input, args.format)
+        let (poses, format) = load_poses(input, args.format, &retarget)
             .with_context(|| format!("cannot load {}", input.display()))?;
         data.add(&input.display().to_string(), &format, &poses, &options)
             .with_context(|| format!("cannot cut {} into units", input.display()))?;
         let s = data.sources.last().expect("just added");
         eprintln!(
-            "{}: {} frames ({} tracked, {} segments, {:.1} s) -> {} training, {} held-out units",
+            "{}: {} frames ({} tracked, {} segments, {:.1} s) -> {} training, {} held-out units{}",
             s.path,
             s.frames,
             s.tracked_frames,
             s.segments,
             s.duration_s,
             s.train_units,
-            s.holdout_units
+            s.holdout_units,
+            if s.unobserved_joints.is_empty() {
+                String::new()
+            } else {
+                format!("; not observed (NaN): {}", s.unobserved_joints.join(", "))
+            }
         );
     }
     if data.train.is_empty() {
@@ -377,7 +388,7 @@ pub fn train(args: TrainArgs) -> anyhow::Result<()> {
     if config.batch == 0 {
         bail!("batch must be at least 1");
     }
-    let units = dataset::read_units(&args.input)?;
+    let units = read_units_saying_what_was_filled(&args.input)?;
     let n = units.len() / UNIT_VALUES;
     if n < 2 {
         bail!(
@@ -548,13 +559,27 @@ pub struct EvalArgs {
     pub pose_rate: f64,
 }
 
+/// Reads units for `train` and `eval`, which do not treat NaN (a joint the recording did
+/// not observe) as missing yet: those values become the rest pose's, and stderr says
+/// which and how many, so nothing is trained on NaN, nor silently on a stand-in.
+fn read_units_saying_what_was_filled(path: &Path) -> anyhow::Result<Vec<f32>> {
+    let (units, unobserved) = dataset::read_units_filling_unobserved(path)?;
+    if !unobserved.is_empty() {
+        eprintln!(
+            "{}: joints its recordings did not observe (NaN) read as the rest pose's value, as training does not yet treat NaN as missing: {unobserved}",
+            path.display()
+        );
+    }
+    Ok(units)
+}
+
 /// Runs `gesticulate eval`.
 pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     let config: GenerateConfig = load_section(args.config.as_deref(), "generate")?;
     let path = model_path(args.model, config.model);
     let mut generator = Generator::load(&path)?;
-    let train = dataset::read_units(&args.train)?;
-    let holdout = dataset::read_units(&args.holdout)?;
+    let train = read_units_saying_what_was_filled(&args.train)?;
+    let holdout = read_units_saying_what_was_filled(&args.holdout)?;
     if holdout.len() < 2 * UNIT_VALUES {
         bail!("{}: fewer than 2 held-out units", args.holdout.display());
     }
@@ -640,16 +665,37 @@ pub fn eval(args: EvalArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The retargeter's settings `dataset` uses: the config file's `[retarget]` section, the
+/// one the live retargeter reads (its defaults without a file).
+#[cfg(feature = "recordings")]
+pub type RetargetSettings = gesticulate_retargeter::RetargetConfig;
+/// Without the retargeter there is nothing to set.
+#[cfg(not(feature = "recordings"))]
+pub type RetargetSettings = ();
+
+fn retarget_settings(config: Option<&Path>) -> anyhow::Result<RetargetSettings> {
+    #[cfg(feature = "recordings")]
+    {
+        Ok(load_section(config, "retarget")?)
+    }
+    #[cfg(not(feature = "recordings"))]
+    {
+        let _ = config;
+        Ok(())
+    }
+}
+
 /// Skeleton recordings through the importers and the retargeter.
 #[cfg(feature = "recordings")]
 mod recordings {
     use std::path::Path;
 
     use gesticulate_publishers::csv::SkeletonFrame;
-    use gesticulate_publishers::recording::{load_recording, Format};
-    use gesticulate_retargeter::{RetargetConfig, Retargeter};
+    use gesticulate_publishers::recording::{load_recording_with_hands, Format};
+    use gesticulate_retargeter::{retarget_frames, HeadYawProxy, RetargetConfig};
+    use gesticulate_runtime::pepper::PepperJoint;
     use gesticulate_runtime::skeleton::SkeletonJoint;
-    use gesticulate_runtime::Skeleton;
+    use gesticulate_runtime::{Hands, Skeleton};
 
     use super::InputFormat;
     use crate::dataset::TimedPose;
@@ -671,11 +717,11 @@ mod recordings {
         skeleton.tracked != 0 && UPPER_BODY.iter().all(|j| skeleton.joint(*j).is_some())
     }
 
-    /// Loads a skeleton recording and retargets every frame (default settings, no
-    /// hands: wrist yaws hold).
+    /// Loads a skeleton recording (with its hands) and retargets every frame.
     pub fn load_retargeted(
         path: &Path,
         format: Option<InputFormat>,
+        config: &RetargetConfig,
     ) -> anyhow::Result<(Vec<TimedPose>, String)> {
         let recording_format = format.map(|f| match f {
             InputFormat::SkeletonCsv | InputFormat::PoseCsv => Format::SkeletonCsv,
@@ -684,29 +730,49 @@ mod recordings {
             InputFormat::Msrc12 => Format::Msrc12,
             InputFormat::Mcap => Format::Mcap,
         });
-        // MCAP files were read before (`mcap_poses`), unless said to be MCAP.
-        let detected = recording_format.or_else(|| {
-            Format::detect(&String::from_utf8_lossy(
-                &std::fs::read(path).unwrap_or_default(),
-            ))
-        });
-        let frames = load_recording(path, recording_format)?;
-        let name = detected
-            .map(|f| format!("{f:?}"))
-            .unwrap_or_else(|| "unknown".into());
-        Ok((retarget(&frames), name))
+        let recording = load_recording_with_hands(path, recording_format)?;
+        let name = format!("{:?}", recording.format);
+        Ok((
+            retarget(&recording.frames, recording.hands.as_deref(), config),
+            name,
+        ))
     }
 
-    /// Retargets every frame; a frame missing an upper-body joint is an untracked pose.
-    pub fn retarget(frames: &[SkeletonFrame]) -> Vec<TimedPose> {
-        let mut retargeter = Retargeter::new(RetargetConfig::default());
+    /// Retargets every frame with the hands rows at or before it; a frame missing an
+    /// upper-body joint is an untracked pose. A joint the recording does not observe is
+    /// NaN in every pose, never the 0 the retargeter holds: a wrist no hands row ever saw,
+    /// and HeadYaw when no frame carries a head orientation and the settings take none
+    /// from the shoulders.
+    pub fn retarget(
+        frames: &[SkeletonFrame],
+        hands: Option<&[(f64, Hands)]>,
+        config: &RetargetConfig,
+    ) -> Vec<TimedPose> {
+        let hands = hands.unwrap_or_default();
+        let seen = |slot: usize| hands.iter().any(|(_, h)| h.hands[slot].confidence > 0.0);
+        let head_seen = config.head_yaw_proxy == HeadYawProxy::Shoulders
+            || frames
+                .iter()
+                .any(|f| f.skeleton.head_orientation().is_some());
+        let unobserved: Vec<PepperJoint> = [
+            (PepperJoint::LWristYaw, seen(0)),
+            (PepperJoint::RWristYaw, seen(1)),
+            (PepperJoint::HeadYaw, head_seen),
+        ]
+        .into_iter()
+        .filter_map(|(j, observed)| (!observed).then_some(j))
+        .collect();
+        // Every frame goes through the retargeter, so its state follows the recording.
+        let poses = retarget_frames(frames.iter().map(|f| (f.t, &f.skeleton)), hands, *config);
         frames
             .iter()
-            .map(|f| {
-                // Every frame goes through the retargeter, so its state follows the recording.
-                let pose = retargeter.retarget(&f.skeleton, None);
+            .zip(poses)
+            .map(|(f, (t, mut pose))| {
+                for j in &unobserved {
+                    pose[j.index()] = f32::NAN;
+                }
                 TimedPose {
-                    t: f.t,
+                    t,
                     joints: upper_body_tracked(&f.skeleton).then_some(pose),
                 }
             })

@@ -327,6 +327,19 @@ pub fn cut_recording(
     Ok(result)
 }
 
+/// The joints NaN in every tracked pose of a recording: what it does not observe.
+pub fn unobserved_joints(poses: &[TimedPose]) -> Vec<String> {
+    let tracked: Vec<&[f32; PEPPER_JOINTS]> =
+        poses.iter().filter_map(|p| p.joints.as_ref()).collect();
+    if tracked.is_empty() {
+        return Vec::new();
+    }
+    (0..PEPPER_JOINTS)
+        .filter(|&j| tracked.iter().all(|p| p[j].is_nan()))
+        .map(|j| JOINT_NAMES[j].to_string())
+        .collect()
+}
+
 /// One source recording as the sidecar names it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct SourceInfo {
@@ -341,6 +354,10 @@ pub struct SourceInfo {
     pub cut_s: Option<f64>,
     pub train_units: usize,
     pub holdout_units: usize,
+    /// Joints the recording does not observe (no hand joints: the wrist yaws; no head
+    /// orientation: HeadYaw), NaN in every unit from it.
+    #[serde(default)]
+    pub unobserved_joints: Vec<String>,
 }
 
 /// Unit counts of both files.
@@ -398,6 +415,7 @@ impl Dataset {
             cut_s: units.cut_s,
             train_units: units.train.len(),
             holdout_units: units.holdout.len(),
+            unobserved_joints: unobserved_joints(poses),
         });
         self.train.extend(units.train);
         self.holdout.extend(units.holdout);
@@ -493,8 +511,58 @@ pub enum UnitsFileError {
 /// value near f32::MAX trains a model whose every output is infinite.
 pub const MAX_UNIT_VALUE: f32 = 10.0;
 
-/// Reads a units `.npy` (`[N, 4, 14]` or `[N, 56]`) as flat values `[N * 56]`.
+/// Reads a units `.npy` (`[N, 4, 14]` or `[N, 56]`) as flat values `[N * 56]`; any
+/// value that is not finite is refused, NaN (an unobserved joint) included.
 pub fn read_units(path: &Path) -> Result<Vec<f32>, UnitsFileError> {
+    read_units_with(path, false)
+}
+
+/// Joints of a units file that its recordings did not observe (NaN), and how many
+/// values each had.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Unobserved {
+    pub values: [usize; PEPPER_JOINTS],
+}
+
+impl Unobserved {
+    pub fn is_empty(&self) -> bool {
+        self.values.iter().all(|&n| n == 0)
+    }
+}
+
+impl std::fmt::Display for Unobserved {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let parts: Vec<String> = self
+            .values
+            .iter()
+            .enumerate()
+            .filter(|(_, &n)| n > 0)
+            .map(|(j, n)| format!("{} ({n} values)", JOINT_NAMES[j]))
+            .collect();
+        write!(f, "{}", parts.join(", "))
+    }
+}
+
+/// Reads a units file for training or evaluation, which do not yet treat NaN (a joint its
+/// recording did not observe, as `dataset` writes it) as missing: each NaN becomes the
+/// joint's rest value, and what was filled is returned so the caller says so. Infinite
+/// and implausible values are refused as by [`read_units`].
+pub fn read_units_filling_unobserved(
+    path: &Path,
+) -> Result<(Vec<f32>, Unobserved), UnitsFileError> {
+    let mut values = read_units_with(path, true)?;
+    let mut unobserved = Unobserved::default();
+    for (i, v) in values.iter_mut().enumerate() {
+        if v.is_nan() {
+            let j = i % PEPPER_JOINTS;
+            *v = gesticulate_runtime::pepper::REST_POSE[j];
+            unobserved.values[j] += 1;
+        }
+    }
+    Ok((values, unobserved))
+}
+
+fn read_units_with(path: &Path, allow_nan: bool) -> Result<Vec<f32>, UnitsFileError> {
     let array = crate::npy::read(path)?;
     let ok = matches!(array.shape.as_slice(), [_, 4, 14] | [_, 56]);
     if !ok {
@@ -503,7 +571,11 @@ pub fn read_units(path: &Path) -> Result<Vec<f32>, UnitsFileError> {
             shape: array.shape,
         });
     }
-    if let Some(i) = array.data.iter().position(|v| !v.is_finite()) {
+    if let Some(i) = array
+        .data
+        .iter()
+        .position(|v| !(v.is_finite() || allow_nan && v.is_nan()))
+    {
         return Err(UnitsFileError::NotFinite {
             path: path.to_owned(),
             unit: i / UNIT_VALUES,
@@ -686,6 +758,17 @@ mod tests {
             matches!(e, UnitsFileError::NotFinite { unit: 1, .. }),
             "{e}"
         );
+        // Training reads the NaN as unobserved: the rest value, counted.
+        let (values, unobserved) = read_units_filling_unobserved(&path).unwrap();
+        assert_eq!(
+            values[UNIT_VALUES + 7],
+            gesticulate_runtime::pepper::REST_POSE[7]
+        );
+        assert_eq!(unobserved.values[7], 1);
+        assert_eq!(unobserved.to_string(), "LHand (1 values)");
+        unit[7] = f32::INFINITY;
+        write_units(&path, &[unit]).unwrap();
+        assert!(read_units_filling_unobserved(&path).is_err());
     }
 
     #[test]

@@ -12,7 +12,7 @@ use crate::node::{
     run_camera, run_skeleton, CameraModel, CameraPlan, CameraSourceKind, SkeletonPlan,
     SkeletonSourceKind, DEFAULT_CAMERA,
 };
-use crate::recording::{load_recording, Format};
+use crate::recording::{load_recording_with_hands, Format};
 use crate::render::{GlovePattern, GloveStyle};
 use crate::source::allow::{sender_filter, AllowList};
 
@@ -366,8 +366,10 @@ pub fn import(args: ImportArgs) -> anyhow::Result<()> {
         );
         return Ok(());
     }
-    let frames = load_recording(&args.input, args.format.and_then(ImportFormat::recording))?;
-    crate::csv::write_skeleton_csv(&args.output, &frames)?;
+    let recording =
+        load_recording_with_hands(&args.input, args.format.and_then(ImportFormat::recording))?;
+    let frames = &recording.frames;
+    crate::csv::write_skeleton_csv(&args.output, frames)?;
     let tracked = frames.iter().filter(|f| f.skeleton.tracked != 0).count();
     let span = frames.last().map_or(0.0, |f| f.t);
     println!(
@@ -376,6 +378,29 @@ pub fn import(args: ImportArgs) -> anyhow::Result<()> {
         frames.len(),
         args.output.display()
     );
+    // What the sensor saw of the hands goes beside, so file pipelines keep it; a stale
+    // hands file of an earlier import would not match these frames, so it goes.
+    let beside = crate::hands_csv::hands_path_beside(&args.output);
+    match &recording.hands {
+        Some(hands) => {
+            crate::hands_csv::write_hands_csv(&beside, hands)?;
+            let seen = |slot: usize| {
+                hands
+                    .iter()
+                    .filter(|(_, h)| h.hands[slot].confidence > 0.0)
+                    .count()
+            };
+            println!(
+                "hands: left seen in {} frames, right in {} -> {}",
+                seen(0),
+                seen(1),
+                beside.display()
+            );
+        }
+        None if beside.is_file() => std::fs::remove_file(&beside)
+            .with_context(|| format!("cannot remove the stale {}", beside.display()))?,
+        None => {}
+    }
     Ok(())
 }
 

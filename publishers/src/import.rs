@@ -18,11 +18,87 @@
 //! - Time: `t` is seconds from the first kept frame.
 //!
 //! Confidence: 1 for a tracked joint, 0.5 for a v2 "inferred" one (state 1).
+//!
+//! Hands: a Kinect v2 file with `HandTip` and `Thumb` joints (the 25-joint files) also
+//! gives each frame's wrist yaw ([`kinect2_hands`]), the `_with_hands` parsers return
+//! them beside the frames; a file without them (the Krajjat talk's 21 joints) gives
+//! hands that are not seen (confidence 0), never a guessed yaw.
 
-use gesticulate_runtime::msg::Skeleton;
+use gesticulate_runtime::msg::{HandSource, Hands, Skeleton};
+use gesticulate_runtime::pepper::Side;
 use gesticulate_runtime::skeleton::{SkeletonJoint, SKELETON_JOINTS};
+use nalgebra::Vector3;
 
+use crate::camera_pose::hands::{hand_observation, ArmLandmarks};
 use crate::csv::SkeletonFrame;
+
+/// Frames with what the sensor saw of the hands, one hands row a frame (same times).
+pub type FramesAndHands = (Vec<SkeletonFrame>, Vec<(f64, Hands)>);
+
+/// Least confidence of a hand tip or thumb that counts: only a tracked one (state 2).
+/// Kinect v2 infers hand tips it cannot see by putting them on the forearm's line, which
+/// would read as a confident, wrong yaw.
+pub const MIN_HAND_POINT_CONFIDENCE: f32 = 1.0;
+
+/// The Kinect v2 joints of one hand's reading, the person's left then right:
+/// shoulder, other shoulder, elbow, wrist, thumb, hand tip.
+const KINECT2_HAND_JOINTS: [[&str; 6]; 2] = [
+    [
+        "ShoulderLeft",
+        "ShoulderRight",
+        "ElbowLeft",
+        "WristLeft",
+        "ThumbLeft",
+        "HandTipLeft",
+    ],
+    [
+        "ShoulderRight",
+        "ShoulderLeft",
+        "ElbowRight",
+        "WristRight",
+        "ThumbRight",
+        "HandTipRight",
+    ],
+];
+
+/// Both hands of one Kinect v2 frame from its joints (`joint(name)`: camera space and
+/// confidence, `None` when the file has no such joint): the wrist yaw by Pepper's chain as
+/// the markerless source measures it ([`hand_observation`]), the thumb standing for the
+/// index side and the hand tip for the hand's axis (both orient the palm's plane the same
+/// way as index and pinky do). A hand whose thumb or tip is not tracked
+/// ([`MIN_HAND_POINT_CONFIDENCE`]), or whose arm is not seen, is not seen.
+fn kinect2_hands(joint: impl Fn(&str) -> Option<KinectJoint>) -> Hands {
+    let mut out = Hands::default();
+    for (slot, (names, side)) in KINECT2_HAND_JOINTS
+        .iter()
+        .zip([Side::Left, Side::Right])
+        .enumerate()
+    {
+        let Some(points) = names.iter().map(|n| joint(n)).collect::<Option<Vec<_>>>() else {
+            continue;
+        };
+        let confidence = points.iter().map(|k| k.confidence).fold(1.0, f32::min);
+        let hand_points_tracked = points[4..]
+            .iter()
+            .all(|k| k.confidence >= MIN_HAND_POINT_CONFIDENCE);
+        if confidence <= 0.0 || !hand_points_tracked {
+            continue;
+        }
+        let at = |k: usize| Vector3::from(kinect_to_skeleton_frame(points[k].position));
+        let arm = ArmLandmarks {
+            shoulder: at(0),
+            other_shoulder: at(1),
+            elbow: at(2),
+            wrist: at(3),
+            index: at(4),
+            pinky: at(5),
+        };
+        if let Some(h) = hand_observation(&arm, side, confidence, HandSource::HandJoints) {
+            out.hands[slot] = h;
+        }
+    }
+    out
+}
 
 /// Kinect v2 SDK joints (`JointType`), in SDK order.
 pub const KINECT2_JOINTS: [&str; 25] = [
@@ -222,13 +298,14 @@ impl KinectJoint {
 /// keeps gaps, makes time relative to the first kept frame. No tracked frame at all is an
 /// error at `last_line`.
 fn assemble(
-    rows: Vec<(f64, [KinectJoint; SKELETON_JOINTS])>,
+    rows: Vec<(f64, [KinectJoint; SKELETON_JOINTS], Hands)>,
     file: &str,
     last_line: usize,
-) -> Result<Vec<SkeletonFrame>, ImportError> {
+) -> Result<FramesAndHands, ImportError> {
     let mut frames = Vec::with_capacity(rows.len());
+    let mut hands_rows = Vec::with_capacity(rows.len());
     let mut t0 = None;
-    for (t, joints) in rows {
+    for (t, joints, hands) in rows {
         let mut skeleton = Skeleton::untracked();
         for (joint, k) in SkeletonJoint::ALL.into_iter().zip(joints) {
             skeleton.set_joint(
@@ -246,6 +323,7 @@ fn assemble(
         let t = t - t0;
         skeleton.source_time = t as f32;
         frames.push(SkeletonFrame { t, skeleton });
+        hands_rows.push((t, hands));
     }
     if frames.is_empty() {
         return Err(ImportError {
@@ -254,7 +332,7 @@ fn assemble(
             problem: Problem::NoFrames,
         });
     }
-    Ok(frames)
+    Ok((frames, hands_rows))
 }
 
 /// The lines of a text that are not blank, with their 1-based numbers, `\r` stripped
@@ -353,6 +431,11 @@ fn empty_error(file: &str) -> ImportError {
 /// each of the 25 SDK joints `x,y,z,state` (2 tracked, 1 inferred, 0 not tracked), with
 /// or without a trailing comma.
 pub fn parse_kinect2_csv(text: &str, file: &str) -> Result<Vec<SkeletonFrame>, ImportError> {
+    parse_kinect2_csv_with_hands(text, file).map(|(frames, _)| frames)
+}
+
+/// [`parse_kinect2_csv`], with each frame's hands from its HandTip and Thumb joints.
+pub fn parse_kinect2_csv_with_hands(text: &str, file: &str) -> Result<FramesAndHands, ImportError> {
     const FIELDS: usize = 1 + 4 * 25;
     let index = mapping_indices(&KINECT2_JOINTS, &KINECT2_MAPPING);
     let mut rows = Vec::new();
@@ -382,7 +465,13 @@ pub fn parse_kinect2_csv(text: &str, file: &str) -> Result<Vec<SkeletonFrame>, I
             };
             *joint = KinectJoint::new(position, confidence);
         }
-        rows.push((t, index.map(|k| all[k])));
+        let hands = kinect2_hands(|name| {
+            KINECT2_JOINTS
+                .iter()
+                .position(|n| *n == name)
+                .map(|k| all[k])
+        });
+        rows.push((t, index.map(|k| all[k]), hands));
     }
     if rows.is_empty() {
         return Err(empty_error(file));
@@ -395,6 +484,13 @@ pub fn parse_kinect2_csv(text: &str, file: &str) -> Result<Vec<SkeletonFrame>, I
 /// in seconds. The columns are found by name, so their order and extra joints do not
 /// matter; every joint of the mapping must be there.
 pub fn parse_kinect2_tsv(text: &str, file: &str) -> Result<Vec<SkeletonFrame>, ImportError> {
+    parse_kinect2_tsv_with_hands(text, file).map(|(frames, _)| frames)
+}
+
+/// [`parse_kinect2_tsv`], with each frame's hands from its HandTip and Thumb columns when
+/// it has them (every joint counts as tracked: the format has no states); without them
+/// the hands are not seen.
+pub fn parse_kinect2_tsv_with_hands(text: &str, file: &str) -> Result<FramesAndHands, ImportError> {
     let mut it = lines(text);
     let mut last_line = 0;
     let (header_line, header) = loop {
@@ -416,16 +512,24 @@ pub fn parse_kinect2_tsv(text: &str, file: &str) -> Result<Vec<SkeletonFrame>, I
         file,
         line: header_line,
     };
-    let mut index = [[0usize; 3]; SKELETON_JOINTS];
-    for (slot, name) in index.iter_mut().zip(KINECT2_MAPPING) {
+    // A joint's X, Y and Z columns, or the first of them the header lacks.
+    let column_of = |name: &str| -> Result<[usize; 3], String> {
+        let mut cols = [0; 3];
         for (k, axis) in ["X", "Y", "Z"].iter().enumerate() {
             let column = format!("{name}_{axis}");
-            slot[k] = columns
-                .iter()
-                .position(|c| *c == column)
-                .ok_or_else(|| hp.error(Problem::MissingColumn { column }))?;
+            cols[k] = columns.iter().position(|c| *c == column).ok_or(column)?;
         }
+        Ok(cols)
+    };
+    let mut index = [[0usize; 3]; SKELETON_JOINTS];
+    for (slot, name) in index.iter_mut().zip(KINECT2_MAPPING) {
+        *slot = column_of(name).map_err(|column| hp.error(Problem::MissingColumn { column }))?;
     }
+    let hand_columns: Vec<(&str, [usize; 3])> = KINECT2_HAND_JOINTS
+        .iter()
+        .flatten()
+        .filter_map(|n| Some((*n, column_of(n).ok()?)))
+        .collect();
     let mut rows = Vec::new();
     let mut values = Vec::with_capacity(columns.len());
     let (mut times, mut last_line) = (Times::default(), header_line);
@@ -440,8 +544,15 @@ pub fn parse_kinect2_tsv(text: &str, file: &str) -> Result<Vec<SkeletonFrame>, I
         for (text, column) in fields.iter().zip(&columns).skip(1) {
             values.push(p.coordinate(text, || column.to_string())?);
         }
-        let joints = index.map(|cols| KinectJoint::new(cols.map(|c| values[c - 1]), 1.0));
-        rows.push((t, joints));
+        let at = |cols: [usize; 3]| KinectJoint::new(cols.map(|c| values[c - 1]), 1.0);
+        let joints = index.map(at);
+        let hands = kinect2_hands(|name| {
+            hand_columns
+                .iter()
+                .find(|(n, _)| *n == name)
+                .map(|(_, cols)| at(*cols))
+        });
+        rows.push((t, joints, hands));
     }
     assemble(rows, file, last_line)
 }
@@ -468,12 +579,12 @@ pub fn parse_msrc12(text: &str, file: &str) -> Result<Vec<SkeletonFrame>, Import
             let confidence = if w.is_nan() || w == 0.0 { 0.0 } else { 1.0 };
             *joint = KinectJoint::new(position, confidence);
         }
-        rows.push((t, index.map(|k| all[k])));
+        rows.push((t, index.map(|k| all[k]), Hands::default()));
     }
     if rows.is_empty() {
         return Err(empty_error(file));
     }
-    assemble(rows, file, last_line)
+    assemble(rows, file, last_line).map(|(frames, _)| frames)
 }
 
 #[cfg(test)]
@@ -669,6 +780,92 @@ mod tests {
             v2_line(89810626942, false)
         );
         assert_eq!(parse_kinect2_csv(&text, "b.csv").unwrap().len(), 2);
+    }
+
+    /// A person facing the sensor, left forearm forward, the left hand as in a
+    /// handshake (thumb up) or palm down (thumb inward), the right arm its mirror; hand
+    /// tips in state `tip_state`.
+    fn v2_hands_line(ticks: u64, palm_down: bool, tip_state: u8) -> String {
+        let mut s = ticks.to_string();
+        let thumb_left = if palm_down {
+            (-0.17, 0.1, 2.18)
+        } else {
+            (-0.22, 0.15, 2.18)
+        };
+        for name in KINECT2_JOINTS {
+            let (x, y, z) = match name.strip_suffix("Right") {
+                Some(left) => {
+                    let (x, y, z) = v2_left_arm(&format!("{left}Left"), thumb_left);
+                    (-x, y, z)
+                }
+                None => v2_left_arm(name, thumb_left),
+            };
+            let state = if name.starts_with("HandTip") {
+                tip_state
+            } else {
+                2
+            };
+            s.push_str(&format!(",{x},{y},{z},{state}"));
+        }
+        s
+    }
+
+    fn v2_left_arm(name: &str, thumb: (f64, f64, f64)) -> (f64, f64, f64) {
+        match name {
+            "ShoulderLeft" => (-0.2, 0.4, 2.5),
+            "ElbowLeft" => (-0.22, 0.12, 2.5),
+            "WristLeft" => (-0.22, 0.1, 2.25),
+            "HandLeft" => (-0.22, 0.1, 2.2),
+            "HandTipLeft" => (-0.22, 0.1, 2.12),
+            "ThumbLeft" => thumb,
+            "Head" => (0.0, 0.65, 2.5),
+            _ => (0.0, 0.0, 2.5),
+        }
+    }
+
+    #[test]
+    fn kinect2_hand_joints_give_wrist_yaws_and_an_inferred_tip_none() {
+        let text = format!(
+            "{}\n{}\n{}\n",
+            v2_hands_line(0, false, 2),
+            v2_hands_line(333_333, true, 2),
+            v2_hands_line(666_666, true, 1)
+        );
+        let (frames, hands) = parse_kinect2_csv_with_hands(&text, "h.csv").unwrap();
+        assert_eq!(frames.len(), 3);
+        assert_eq!(
+            hands.iter().map(|(t, _)| *t).collect::<Vec<_>>(),
+            frames.iter().map(|f| f.t).collect::<Vec<_>>()
+        );
+        let [shake, down] = [hands[0].1, hands[1].1];
+        for h in [shake, down] {
+            for o in h.hands {
+                assert_eq!(o.source, HandSource::HandJoints as u8);
+                assert_eq!(o.confidence, 1.0);
+            }
+            // The right arm is the left's mirror: the mirrored joint value.
+            assert!(
+                (h.hands[0].wrist_yaw + h.hands[1].wrist_yaw).abs() < 1e-4,
+                "{h:?}"
+            );
+        }
+        // A handshake is the hand's neutral turn; palm down is a quarter turn from it.
+        assert!(shake.hands[0].wrist_yaw.abs() < 0.3, "{shake:?}");
+        let turn = (down.hands[0].wrist_yaw - shake.hands[0].wrist_yaw).abs();
+        assert!((turn - std::f32::consts::FRAC_PI_2).abs() < 0.3, "{turn}");
+        // An inferred hand tip (state 1) is not seen.
+        assert!(hands[2].1.hands.iter().all(|o| o.confidence == 0.0));
+    }
+
+    #[test]
+    fn a_tsv_without_hand_joints_imports_with_its_wrists_unseen() {
+        let row: Vec<String> = std::iter::once("0.5".to_string())
+            .chain((1..=3 * KINECT2_MAPPING.len()).map(|i| format!("{}", i as f64 * 0.01)))
+            .collect();
+        let text = format!("{}\n{}\n", tsv_header(), row.join("\t"));
+        let (frames, hands) = parse_kinect2_tsv_with_hands(&text, "k.tsv").unwrap();
+        assert_eq!((frames.len(), hands.len()), (1, 1));
+        assert_eq!(hands[0].1, Hands::default());
     }
 
     fn tsv_header() -> String {

@@ -11,6 +11,7 @@ pub mod camera;
 pub mod camera_pose;
 pub mod cli;
 pub mod glove;
+pub mod hands_csv;
 pub mod image;
 pub mod import;
 pub mod node;

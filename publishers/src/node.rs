@@ -16,7 +16,7 @@ use gesticulate_runtime::msg::{CameraHeader, Header, Intrinsics, PixelFormat, Sk
 use gesticulate_runtime::services::{self, Delivery};
 
 use crate::camera::{CameraInput, OpencvCamera};
-use crate::recording::{load_recording, Format};
+use crate::recording::{load_recording_with_hands, Format};
 use crate::render::{render_gloves, FrameLayout, GlovePattern, GloveStyle};
 use crate::source::synthetic::SyntheticSource;
 use crate::source::udp::UdpSource;
@@ -118,14 +118,27 @@ fn build_source(plan: &SkeletonPlan) -> anyhow::Result<Box<dyn SkeletonSource>> 
                 .input
                 .as_ref()
                 .context("the replay source needs a recording: pass --input FILE")?;
-            let frames = load_recording(input, plan.format)?;
+            let recording = load_recording_with_hands(input, plan.format)?;
             anyhow::ensure!(
-                !frames.is_empty(),
+                !recording.frames.is_empty(),
                 "{}: no tracked frame to replay",
                 input.display()
             );
-            tracing::info!("replaying {} frames of {}", frames.len(), input.display());
-            Box::new(ReplaySource::new(frames, plan.looping))
+            tracing::info!(
+                "replaying {} frames of {}{}",
+                recording.frames.len(),
+                input.display(),
+                if recording.hands.is_some() {
+                    " with its hands"
+                } else {
+                    ""
+                }
+            );
+            Box::new(ReplaySource::with_hands(
+                recording.frames,
+                recording.hands,
+                plan.looping,
+            ))
         }
         SkeletonSourceKind::Udp => {
             let src = UdpSource::bind(plan.listen, &plan.allow, Duration::from_millis(100))?;
@@ -156,6 +169,12 @@ pub fn run_skeleton(plan: &SkeletonPlan) -> anyhow::Result<()> {
     let intrinsics = plan.camera.intrinsics();
     let bus = Bus::new("skeleton")?;
     let mut publisher = bus.publisher(&services::SKELETON)?;
+    // Only a source with hands opens the hands service (a replay of a recording that saw
+    // them), so other sources leave it to the glove classifier.
+    let mut hands_publisher = match plan.source {
+        SkeletonSourceKind::Replay => Some(bus.publisher(&services::HANDS)?),
+        _ => None,
+    };
     let clock = SystemClock;
     let mut pacer = Pacer::new(&clock, plan.speed);
     let mut published = 0u64;
@@ -180,6 +199,10 @@ pub fn run_skeleton(plan: &SkeletonPlan) -> anyhow::Result<()> {
                     capture_ns: clock.now_ns(),
                     ..Header::default()
                 };
+                if let (Some(mut hands), Some(p)) = (frame.hands, hands_publisher.as_mut()) {
+                    hands.header.capture_ns = skeleton.header.capture_ns;
+                    p.publish(hands)?;
+                }
                 publisher.publish(skeleton)?;
                 published += 1;
                 if plan.frames.is_some_and(|max| published >= max) {

@@ -5,10 +5,21 @@
 use std::path::Path;
 
 use gesticulate_runtime::mcap_io::{self, McapIoError};
-use gesticulate_runtime::{services, Skeleton};
+use gesticulate_runtime::{services, Hands, Skeleton};
 
 use crate::csv::{CsvError, SkeletonFrame};
+use crate::hands_csv::{self, HandsFileError};
 use crate::import::{self, ImportError};
+
+/// A recording's frames and, when it has them, what it saw of the hands (one row a
+/// frame, or a hands CSV's rows on frame times).
+#[derive(Debug, Clone)]
+pub struct Recording {
+    pub format: Format,
+    pub frames: Vec<SkeletonFrame>,
+    /// `None`: the format carries no hands (and no hands CSV lies beside it).
+    pub hands: Option<Vec<(f64, Hands)>>,
+}
 
 /// A recording's format.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum, serde::Deserialize)]
@@ -73,6 +84,8 @@ pub enum RecordingError {
     Csv(#[from] CsvError),
     #[error(transparent)]
     Import(#[from] ImportError),
+    #[error(transparent)]
+    Hands(#[from] HandsFileError),
 }
 
 impl RecordingError {
@@ -85,6 +98,7 @@ impl RecordingError {
             RecordingError::NoFrames { .. }
             | RecordingError::Read { .. }
             | RecordingError::NotMcap { .. }
+            | RecordingError::Hands(_)
             | RecordingError::Mcap(_) => None,
         }
     }
@@ -96,6 +110,15 @@ pub fn parse_recording(
     file: &str,
     format: Option<Format>,
 ) -> Result<Vec<SkeletonFrame>, RecordingError> {
+    parse_recording_with_hands(text, file, format).map(|r| r.frames)
+}
+
+/// [`parse_recording`], with the hands of the formats that carry them (Kinect v2).
+pub fn parse_recording_with_hands(
+    text: &str,
+    file: &str,
+    format: Option<Format>,
+) -> Result<Recording, RecordingError> {
     let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     if text.trim().is_empty() && format != Some(Format::SkeletonCsv) {
         return Err(RecordingError::Empty { file: file.into() });
@@ -105,17 +128,27 @@ pub fn parse_recording(
         None => Format::detect(text)
             .ok_or_else(|| RecordingError::UnknownFormat { file: file.into() })?,
     };
-    let frames = match format {
-        Format::SkeletonCsv => crate::csv::read_rows(text.as_bytes(), file)?,
-        Format::Kinect2Csv => import::parse_kinect2_csv(text, file)?,
-        Format::Kinect2Tsv => import::parse_kinect2_tsv(text, file)?,
-        Format::Msrc12 => import::parse_msrc12(text, file)?,
+    let (frames, hands) = match format {
+        Format::SkeletonCsv => (crate::csv::read_rows(text.as_bytes(), file)?, None),
+        Format::Kinect2Csv => {
+            let (frames, hands) = import::parse_kinect2_csv_with_hands(text, file)?;
+            (frames, Some(hands))
+        }
+        Format::Kinect2Tsv => {
+            let (frames, hands) = import::parse_kinect2_tsv_with_hands(text, file)?;
+            (frames, Some(hands))
+        }
+        Format::Msrc12 => (import::parse_msrc12(text, file)?, None),
         Format::Mcap => return Err(RecordingError::NotMcap { file: file.into() }),
     };
     if frames.is_empty() {
         return Err(RecordingError::NoFrames { file: file.into() });
     }
-    Ok(frames)
+    Ok(Recording {
+        format,
+        frames,
+        hands,
+    })
 }
 
 /// Loads a recording file in any of the formats; detects the format when `None`.
@@ -123,6 +156,16 @@ pub fn load_recording(
     path: impl AsRef<Path>,
     format: Option<Format>,
 ) -> Result<Vec<SkeletonFrame>, RecordingError> {
+    load_recording_with_hands(path, format).map(|r| r.frames)
+}
+
+/// [`load_recording`] with the recording's hands: a Kinect v2 file's own, or for a
+/// skeleton CSV the hands CSV `import` wrote beside it (`<stem>.hands.csv`), whose times
+/// must be frame times.
+pub fn load_recording_with_hands(
+    path: impl AsRef<Path>,
+    format: Option<Format>,
+) -> Result<Recording, RecordingError> {
     let path = path.as_ref();
     let file = path.display().to_string();
     // An MCAP file is read once, by the MCAP reader; only its magic number before.
@@ -133,11 +176,33 @@ pub fn load_recording(
     if format.is_none_or(|f| f == Format::Mcap)
         && mcap_io::file_is_mcap(path).map_err(read_error)?
     {
-        return mcap_frames(&mcap_io::read_messages(path)?, path);
+        return Ok(Recording {
+            format: Format::Mcap,
+            frames: mcap_frames(&mcap_io::read_messages(path)?, path)?,
+            hands: None,
+        });
     }
     let bytes = std::fs::read(path).map_err(read_error)?;
     // Invalid UTF-8 becomes replacement characters, which then fail on their line.
-    parse_recording(&String::from_utf8_lossy(&bytes), &file, format)
+    let mut recording =
+        parse_recording_with_hands(&String::from_utf8_lossy(&bytes), &file, format)?;
+    let beside = hands_csv::hands_path_beside(path);
+    if recording.format == Format::SkeletonCsv && beside.is_file() {
+        recording.hands = Some(read_hands_for(&beside, &recording.frames, &file)?);
+    }
+    Ok(recording)
+}
+
+/// Reads a hands CSV and checks its times against the frames of `skeletons`.
+pub fn read_hands_for(
+    hands_path: &Path,
+    frames: &[SkeletonFrame],
+    skeletons: &str,
+) -> Result<Vec<(f64, Hands)>, HandsFileError> {
+    let rows = hands_csv::read_hands_csv(hands_path)?;
+    let times: Vec<f64> = frames.iter().map(|f| f.t).collect();
+    hands_csv::check_times(&rows, &times, &hands_path.display().to_string(), skeletons)?;
+    Ok(rows)
 }
 
 /// The skeletons of an MCAP recording's messages (read from `path`), timed from the

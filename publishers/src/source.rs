@@ -2,7 +2,7 @@
 //! already in the skeleton frame with the design's 15 joints; the node paces them, fills
 //! their image pixels and publishes them.
 
-use gesticulate_runtime::msg::{Intrinsics, Skeleton};
+use gesticulate_runtime::msg::{Hands, Intrinsics, Skeleton};
 
 use crate::csv::SkeletonFrame;
 
@@ -18,6 +18,9 @@ pub struct SourceFrame {
     /// when this much time (divided by the speed) has passed since the first frame.
     /// `None` for live sources: publish at once.
     pub due_s: Option<f64>,
+    /// What the source saw of the hands with this skeleton (a recording's hand joints),
+    /// published on `gesticulate/hands` with the skeleton's capture time.
+    pub hands: Option<Hands>,
 }
 
 /// What a source has next.
@@ -55,6 +58,8 @@ pub fn fill_pixels(skeleton: &mut Skeleton, intrinsics: &Intrinsics) {
 /// Replays a recording's frames, optionally looping. Pure: the pacing is the node's.
 pub struct ReplaySource {
     frames: Vec<SkeletonFrame>,
+    /// Per frame, the recording's hands at that frame's time, if any.
+    hands: Vec<Option<Hands>>,
     looping: bool,
     next: usize,
     /// Added to recording times on each pass, so looped time keeps growing.
@@ -65,6 +70,26 @@ pub struct ReplaySource {
 
 impl ReplaySource {
     pub fn new(frames: Vec<SkeletonFrame>, looping: bool) -> Self {
+        Self::with_hands(frames, None, looping)
+    }
+
+    /// A replay that also gives each frame the hands row at its time (rows on other
+    /// times are `import`'s or the loader's error, not met here; a frame without one
+    /// gives no hands).
+    pub fn with_hands(
+        frames: Vec<SkeletonFrame>,
+        hands: Option<Vec<(f64, Hands)>>,
+        looping: bool,
+    ) -> Self {
+        let mut rows = hands.unwrap_or_default().into_iter().peekable();
+        let hands = frames
+            .iter()
+            .map(|f| {
+                while rows.next_if(|(t, _)| *t < f.t - 5e-4).is_some() {}
+                rows.next_if(|(t, _)| (*t - f.t).abs() <= 5e-4)
+                    .map(|(_, h)| h)
+            })
+            .collect();
         // One typical frame interval between passes (the median, robust to gaps).
         let mut dts: Vec<f64> = frames.windows(2).map(|w| w[1].t - w[0].t).collect();
         dts.sort_by(f64::total_cmp);
@@ -75,6 +100,7 @@ impl ReplaySource {
             .max(1e-3);
         Self {
             frames,
+            hands,
             looping,
             next: 0,
             offset_s: 0.0,
@@ -103,6 +129,7 @@ impl SkeletonSource for ReplaySource {
             self.next = 0;
         }
         let f = &self.frames[self.next];
+        let hands = self.hands[self.next];
         self.next += 1;
         let mut skeleton = f.skeleton;
         skeleton.source_time = f.t as f32;
@@ -110,6 +137,7 @@ impl SkeletonSource for ReplaySource {
         Ok(Next::Frame(SourceFrame {
             skeleton,
             due_s: Some(f.t + self.offset_s),
+            hands,
         }))
     }
 }

@@ -29,30 +29,43 @@ pub enum HeadYawProxy {
     Shoulders,
 }
 
-/// One Euro filter settings (Casiez et al., CHI 2012).
+/// How the retargeter cleans its output before it is learned or sent: a One Euro filter
+/// (Casiez et al., CHI 2012) against the sensor's jitter, soft limits so a joint slows
+/// into its range's end instead of hitting it, and a speed cap at a share of the motor's
+/// URDF velocity, so what leaves is motion a person makes and the robot can follow.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct SmoothingConfig {
-    /// Off by default, so the paper's unfiltered behaviour is the default.
+    /// On by default: live imitation and `dataset` both want the person's motion, not the
+    /// sensor's noise. Off gives the unfiltered angles (the "person's own angle" that
+    /// `retarget --report` compares with).
     pub enabled: bool,
     /// Cut-off (Hz) at rest: lower removes more jitter, adds lag when slow.
     pub min_cutoff_hz: f32,
-    /// Speed coefficient: higher follows fast motion with less lag.
+    /// Speed coefficient (Hz per rad/s): higher follows fast motion with less lag.
     pub beta: f32,
     /// Cut-off (Hz) of the derivative's own low-pass.
     pub derivative_cutoff_hz: f32,
     /// Frame rate assumed when frames carry no usable time.
     pub fallback_rate_hz: f32,
+    /// Largest speed of each joint, as a share of its URDF velocity limit.
+    pub max_speed_fraction: f32,
+    /// Width (rad) of the band inside each limit where a joint eases into it: identity
+    /// below the band, then an exponential approach that reaches the limit only at
+    /// infinity, so a value past the limit still moves the joint a little.
+    pub soft_limit_margin: f32,
 }
 
 impl Default for SmoothingConfig {
     fn default() -> Self {
         Self {
-            enabled: false,
-            min_cutoff_hz: 1.0,
-            beta: 0.3,
+            enabled: true,
+            min_cutoff_hz: 1.5,
+            beta: 0.5,
             derivative_cutoff_hz: 1.0,
             fallback_rate_hz: 30.0,
+            max_speed_fraction: 0.45,
+            soft_limit_margin: 0.05,
         }
     }
 }
@@ -75,10 +88,16 @@ pub struct RetargetConfig {
     /// Imitate as a mirror: the robot's left arm follows the person's right (and the
     /// head turns the other way), as facing someone who mirrors you. Off: same side.
     pub mirror: bool,
-    /// Range of the random finger opening drawn each frame (0 closed .. 1 open); clamped
-    /// to the Hand joint's limits.
+    /// Range of the random finger opening (the paper's; 0 closed .. 1 open); clamped to
+    /// the Hand joint's limits.
     pub hand_opening_min: f32,
     pub hand_opening_max: f32,
+    /// Mean time (s) between finger-opening targets, so the hand motors get a new goal
+    /// about once a second rather than every frame; each interval is drawn from
+    /// 0.75..1.25 of it, so the two hands do not change together.
+    pub hand_opening_interval_s: f32,
+    /// Time (s) to ease (smoothstep) from one target to the next, at most the interval.
+    pub hand_opening_ease_s: f32,
     /// Seed of the finger-opening draws.
     pub seed: u64,
     pub smoothing: SmoothingConfig,
@@ -95,6 +114,8 @@ impl Default for RetargetConfig {
             mirror: false,
             hand_opening_min: 0.2,
             hand_opening_max: 0.9,
+            hand_opening_interval_s: 1.0,
+            hand_opening_ease_s: 0.5,
             seed: 0,
             smoothing: SmoothingConfig::default(),
         }

@@ -17,10 +17,18 @@ const FORWARD: [f32; 3] = [1.0, 0.0, 0.0];
 const OUT_LEFT: [f32; 3] = [0.0, 1.0, 0.0];
 const IN_RIGHT: [f32; 3] = [0.0, -1.0, 0.0];
 
+/// The default settings without the motion filter: these tests check what one frame
+/// retargets to, not how the filter eases into it (`smoothing_is_on_by_default...` does).
+fn unfiltered() -> RetargetConfig {
+    let mut config = RetargetConfig::default();
+    config.smoothing.enabled = false;
+    config
+}
+
 fn run(method: ArmMethod, s: &Skeleton) -> [f32; PEPPER_JOINTS] {
     let mut r = Retargeter::new(RetargetConfig {
         arm_method: method,
-        ..Default::default()
+        ..unfiltered()
     });
     r.retarget(s, None)
 }
@@ -221,7 +229,7 @@ fn head_turned_by_orientation() {
     let cfg = RetargetConfig {
         head_yaw_gain: 0.8,
         head_pitch_yaw_gain: 0.2,
-        ..Default::default()
+        ..unfiltered()
     };
     let p = Retargeter::new(cfg).retarget(&s, None);
     near(&p, J::HeadYaw, 0.4, 1e-5);
@@ -234,7 +242,7 @@ fn head_turned_by_orientation() {
 
 #[test]
 fn untracked_joints_hold_their_last_value() {
-    let mut r = Retargeter::new(RetargetConfig::default());
+    let mut r = Retargeter::new(unfiltered());
     let first = r.retarget(&symmetric(FORWARD, FORWARD), None);
     let mut s = symmetric(DOWN, DOWN);
     s.set_joint(gesticulate_runtime::SkeletonJoint::LeftElbow, None, 0.0);
@@ -252,7 +260,7 @@ fn untracked_joints_hold_their_last_value() {
     let third = r.retarget(&Skeleton::untracked(), None);
     assert_eq!(third, second);
     // Before any frame, the rest pose.
-    let mut fresh = Retargeter::new(RetargetConfig::default());
+    let mut fresh = Retargeter::new(unfiltered());
     assert_eq!(fresh.retarget(&Skeleton::untracked(), None), REST_POSE);
 }
 
@@ -262,7 +270,7 @@ fn hand_opening_is_random_seeded_and_in_range() {
         hand_opening_min: 0.3,
         hand_opening_max: 0.6,
         seed: 42,
-        ..Default::default()
+        ..unfiltered()
     };
     let s = symmetric(DOWN, DOWN);
     let draws = |cfg: RetargetConfig| {
@@ -308,7 +316,7 @@ fn the_wrist_turns_the_back_of_the_hand_where_the_source_says() {
         let s = symmetric(upper, forearm);
         let cfg = RetargetConfig {
             arm_method: method,
-            ..Default::default()
+            ..unfiltered()
         };
         let mut r = Retargeter::new(cfg);
         // A twin without hands: the arm joints must not depend on the wrist.
@@ -357,7 +365,7 @@ fn the_wrist_turns_the_back_of_the_hand_where_the_source_says() {
 }
 
 #[test]
-fn smoothing_is_off_by_default_and_damps_jitter_when_on() {
+fn smoothing_is_on_by_default_and_damps_jitter() {
     let a = symmetric(DOWN, FORWARD);
     let b = symmetric(unit([0.1, 0.0, -1.0]), FORWARD);
     let jitter = |cfg: RetargetConfig| {
@@ -370,10 +378,10 @@ fn smoothing_is_off_by_default_and_damps_jitter_when_on() {
         }
         (poses[58] - poses[59]).abs()
     };
-    let raw = jitter(RetargetConfig::default());
     let mut cfg = RetargetConfig::default();
-    cfg.smoothing.enabled = true;
-    let smooth = jitter(cfg);
+    cfg.smoothing.enabled = false;
+    let raw = jitter(cfg);
+    let smooth = jitter(RetargetConfig::default());
     assert!(raw > 0.05, "{raw}");
     assert!(smooth < raw / 3.0, "{smooth} vs {raw}");
 }
@@ -410,7 +418,7 @@ fn mirror_mode_moves_the_robots_left_with_the_persons_right() {
             arm_method: method,
             hand_opening_min: 0.5,
             hand_opening_max: 0.5,
-            ..Default::default()
+            ..unfiltered()
         };
         let same = Retargeter::new(cfg).retarget(&s, Some(&hands));
         let mirrored = Retargeter::new(RetargetConfig {

@@ -211,7 +211,50 @@ pub struct HandObservation {
     pub dominant: u8,
     /// 1 when only palm colour is seen (palm up).
     pub palm_up: u8,
-    pub _pad: [u8; 2],
+    /// A [`HandSource`] as u8: who saw this hand (the retargeter prefers gloves).
+    pub source: u8,
+    pub _pad: [u8; 1],
+}
+
+/// Where a hand observation comes from, in the retargeter's order of preference: the
+/// gloves' colours are measured for this purpose, landmarks are a model's guess of the
+/// hand's shape, and a depth sensor's hand tip and thumb are a few noisy pixels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Default)]
+#[repr(u8)]
+pub enum HandSource {
+    /// The glove colour classifier (0, so a zeroed observation is a glove's).
+    #[default]
+    Gloves = 0,
+    /// The markerless source's hand landmarks (wrist, index, pinky).
+    Landmarks = 1,
+    /// The sensor's own hand joints (Kinect v2's HandTip and Thumb).
+    HandJoints = 2,
+}
+
+impl HandSource {
+    pub const ALL: [HandSource; 3] = [Self::Gloves, Self::Landmarks, Self::HandJoints];
+
+    /// An unknown value reads as the least preferred source.
+    pub fn from_u8(v: u8) -> Self {
+        match v {
+            0 => Self::Gloves,
+            1 => Self::Landmarks,
+            _ => Self::HandJoints,
+        }
+    }
+
+    /// The name in files and JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Gloves => "gloves",
+            Self::Landmarks => "landmarks",
+            Self::HandJoints => "hand_joints",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.name() == name)
+    }
 }
 
 /// Both hands; index 0 is the person's left.

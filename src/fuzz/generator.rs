@@ -49,7 +49,7 @@ pub fn targets() -> Vec<Target> {
                 ]
             },
             run: |path| {
-                let (poses, format) = load_poses(path, None)?;
+                let (poses, format) = load_poses(path, None, &Default::default())?;
                 let mut data = Dataset::default();
                 data.add("fuzz", &format, &poses, &DatasetOptions::default())?;
                 Ok(())

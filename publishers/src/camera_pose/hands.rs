@@ -12,9 +12,9 @@
 //! yaw mirrored back into RWristYaw's signs, so each observation carries the robot's own
 //! joint value, as the glove classifier's do. Index 0 is the person's left.
 
-use gesticulate_runtime::msg::{DominantColour, HandObservation, Hands};
+use gesticulate_runtime::msg::{DominantColour, HandObservation, HandSource, Hands};
 use gesticulate_runtime::pepper::chain::{self, person_forearm_link, wrist_yaw_towards};
-use gesticulate_runtime::pepper::{clamp_joint, PepperJoint};
+use gesticulate_runtime::pepper::{clamp_joint, PepperJoint, Side};
 use nalgebra::Vector3;
 
 use super::landmarks::{index, passes, reject, unit, PoseLandmarks};
@@ -131,36 +131,54 @@ pub fn hands_from_landmarks(
             index: at(i),
             pinky: at(p),
         };
-        let is_right = joint == PepperJoint::RWristYaw;
-        let reading = if is_right {
-            left_palm(&arm.mirrored())
+        let side = if joint == PepperJoint::RWristYaw {
+            Side::Right
         } else {
-            left_palm(&arm)
+            Side::Left
         };
-        let Some(reading) = reading else { continue };
-        // Mirroring keeps x and z, so the normal's facing and height read the same.
-        let normal = reading.palm_normal;
-        let palm_up = normal.z >= PALM_UP_MIN_Z;
-        // The camera is towards -x from the person.
-        let facing = if palm_up || normal.x < 0.0 {
-            DominantColour::Palm
-        } else {
-            DominantColour::Back
-        };
-        let yaw = if is_right {
-            -reading.wrist_yaw
-        } else {
-            reading.wrist_yaw
-        };
-        out.hands[slot] = HandObservation {
-            wrist_yaw: clamp_joint(joint, yaw),
-            confidence: confidence.min(1.0),
-            dominant: facing as u8,
-            palm_up: u8::from(palm_up),
-            ..HandObservation::default()
-        };
+        if let Some(h) = hand_observation(&arm, side, confidence, HandSource::Landmarks) {
+            out.hands[slot] = h;
+        }
     }
     out
+}
+
+/// One hand's observation, as the glove classifier reports it, from that arm's points
+/// (skeleton-frame axes, the person's own side; a right arm is mirrored here): the
+/// robot's wrist yaw for that hand (within its limits), palm up, which side faces the
+/// camera, `confidence` (capped at 1) and `source`. `None` when the points are
+/// degenerate.
+pub fn hand_observation(
+    arm: &ArmLandmarks,
+    side: Side,
+    confidence: f32,
+    source: HandSource,
+) -> Option<HandObservation> {
+    let (reading, joint) = match side {
+        Side::Left => (left_palm(arm)?, PepperJoint::LWristYaw),
+        Side::Right => (left_palm(&arm.mirrored())?, PepperJoint::RWristYaw),
+    };
+    // Mirroring keeps x and z, so the normal's facing and height read the same.
+    let normal = reading.palm_normal;
+    let palm_up = normal.z >= PALM_UP_MIN_Z;
+    // The camera is towards -x from the person.
+    let facing = if palm_up || normal.x < 0.0 {
+        DominantColour::Palm
+    } else {
+        DominantColour::Back
+    };
+    let yaw = match side {
+        Side::Left => reading.wrist_yaw,
+        Side::Right => -reading.wrist_yaw,
+    };
+    Some(HandObservation {
+        wrist_yaw: clamp_joint(joint, yaw),
+        confidence: confidence.min(1.0),
+        dominant: facing as u8,
+        palm_up: u8::from(palm_up),
+        source: source as u8,
+        ..HandObservation::default()
+    })
 }
 
 #[cfg(test)]
@@ -257,6 +275,7 @@ mod tests {
         assert!((h.hands[0].wrist_yaw - 0.7).abs() < 1e-3);
         assert!((h.hands[1].wrist_yaw + 0.7).abs() < 1e-3);
         assert!((h.hands[0].confidence - 0.9).abs() < 1e-6);
+        assert_eq!(h.hands[0].source, HandSource::Landmarks as u8);
         assert_eq!(h.hands[0].dominant, h.hands[1].dominant);
         // Hidden landmarks: no information for that hand.
         let mut hidden = lm.clone();

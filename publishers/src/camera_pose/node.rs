@@ -262,8 +262,8 @@ pub fn run_node(bus: &Bus, config: &CameraPoseConfig) -> anyhow::Result<()> {
     result.map(|_| ())
 }
 
-/// Runs the source offline over a video file and writes the skeleton CSV; returns the
-/// number of frames. `t` is the frame's time in the video. A progress line goes to
+/// Runs the source offline over a video file and writes the skeleton CSV, and beside it
+/// the hands CSV of the landmarks' wrist yaws; returns the number of frames. `t` is the frame's time in the video. A progress line goes to
 /// stderr.
 pub fn import_video(
     input: &Path,
@@ -295,6 +295,7 @@ pub fn import_video(
     let mut frame = cvcore::Mat::default();
     let mut bgr = cvcore::Mat::default();
     let mut out: Vec<SkeletonFrame> = Vec::with_capacity(total);
+    let mut hands = Vec::with_capacity(total);
     let started = Instant::now();
     let mut last_progress = Instant::now() - Duration::from_secs(1);
     loop {
@@ -313,12 +314,13 @@ pub fn import_video(
             stride: image.step1(0)? as u32,
         };
         let t = out.len() as f64 / fps;
-        let mut skeleton = tracker
+        let observation = tracker
             .process(&view, &Intrinsics::default())
-            .with_context(|| format!("{}: frame {}", input.display(), out.len()))?
-            .skeleton;
+            .with_context(|| format!("{}: frame {}", input.display(), out.len()))?;
+        let mut skeleton = observation.skeleton;
         skeleton.source_time = t as f32;
         out.push(SkeletonFrame { t, skeleton });
+        hands.push((t, observation.hands));
         if last_progress.elapsed() >= Duration::from_millis(250) {
             last_progress = Instant::now();
             progress(input, out.len(), total, started.elapsed());
@@ -327,6 +329,7 @@ pub fn import_video(
     progress(input, out.len(), total.max(out.len()), started.elapsed());
     eprintln!();
     write_skeleton_csv(output, &out)?;
+    crate::hands_csv::write_hands_csv(&crate::hands_csv::hands_path_beside(output), &hands)?;
     Ok(out.len())
 }
 

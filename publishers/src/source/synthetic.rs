@@ -219,6 +219,7 @@ impl SkeletonSource for SyntheticSource {
         Ok(Next::Frame(SourceFrame {
             skeleton: self.motion.skeleton_at(t),
             due_s: Some(t),
+            hands: None,
         }))
     }
 }

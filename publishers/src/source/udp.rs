@@ -270,6 +270,7 @@ impl SkeletonSource for UdpSource {
                     Ok(skeleton) => Ok(Next::Frame(SourceFrame {
                         skeleton,
                         due_s: None,
+                        hands: None,
                     })),
                     Err(e) => {
                         self.refuse(from, e);

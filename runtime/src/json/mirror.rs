@@ -8,9 +8,9 @@ use serde::de::Error as _;
 use serde::{Deserialize, Deserializer, Serialize, Serializer};
 
 use crate::msg::{
-    CameraHeader, DominantColour, HandObservation, Hands, Header, Intrinsics, PixelFormat, Pose,
-    RobotCommand, RobotEventKind, Skeleton, SpeechRequest, SpeechResponse, Unit, UnitsRequest,
-    UtteranceEnd, MAX_REASON, UNIT_POSES,
+    CameraHeader, DominantColour, HandObservation, HandSource, Hands, Header, Intrinsics,
+    PixelFormat, Pose, RobotCommand, RobotEventKind, Skeleton, SpeechRequest, SpeechResponse, Unit,
+    UnitsRequest, UtteranceEnd, MAX_REASON, UNIT_POSES,
 };
 use crate::pepper::{JOINT_NAMES as PEPPER_JOINT_NAMES, PEPPER_JOINTS};
 use crate::skeleton::{SKELETON_JOINTS, SKELETON_JOINT_NAMES};
@@ -226,6 +226,21 @@ struct HandJson {
     window_area: u32,
     dominant: NamedOrRaw<DominantJson>,
     palm_up: bool,
+    /// Recordings made before hands carried a source are the gloves'.
+    #[serde(default = "gloves")]
+    source: NamedOrRaw<SourceJson>,
+}
+
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+enum SourceJson {
+    Gloves,
+    Landmarks,
+    HandJoints,
+}
+
+fn gloves() -> NamedOrRaw<SourceJson> {
+    NamedOrRaw::Named(SourceJson::Gloves)
 }
 
 impl From<&HandObservation> for HandJson {
@@ -245,6 +260,12 @@ impl From<&HandObservation> for HandJson {
             window_area: h.window_area,
             dominant,
             palm_up: h.palm_up != 0,
+            source: match HandSource::from_u8(h.source) {
+                _ if h.source > 2 => NamedOrRaw::Raw(h.source.into()),
+                HandSource::Gloves => NamedOrRaw::Named(SourceJson::Gloves),
+                HandSource::Landmarks => NamedOrRaw::Named(SourceJson::Landmarks),
+                HandSource::HandJoints => NamedOrRaw::Named(SourceJson::HandJoints),
+            },
         }
     }
 }
@@ -266,7 +287,13 @@ impl From<HandJson> for HandObservation {
             window_area: h.window_area,
             dominant,
             palm_up: h.palm_up as u8,
-            _pad: [0; 2],
+            source: match h.source {
+                NamedOrRaw::Named(SourceJson::Gloves) => HandSource::Gloves as u8,
+                NamedOrRaw::Named(SourceJson::Landmarks) => HandSource::Landmarks as u8,
+                NamedOrRaw::Named(SourceJson::HandJoints) => HandSource::HandJoints as u8,
+                NamedOrRaw::Raw(v) => v.min(u8::MAX.into()) as u8,
+            },
+            _pad: [0; 1],
         }
     }
 }

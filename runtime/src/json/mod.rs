@@ -299,8 +299,11 @@ mod tests {
         hands.hands[0].dominant = DominantColour::Palm as u8;
         hands.hands[0].palm_up = 1;
         hands.hands[1].dominant = 9;
+        hands.hands[1].source = HandSource::HandJoints as u8;
         let v = round_trip(hands);
         assert_eq!(v["left"]["dominant"], json!("palm"));
+        assert_eq!(v["left"]["source"], json!("gloves"));
+        assert_eq!(v["right"]["source"], json!("hand_joints"));
         assert_eq!(v["right"]["dominant"], json!(9));
         let v = round_trip(Pose {
             header: header(),

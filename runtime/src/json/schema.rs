@@ -91,6 +91,10 @@ pub(super) fn hands_schema() -> Value {
         ("window_area", unsigned()),
         ("dominant", named_or_raw(&["none", "palm", "back"])),
         ("palm_up", boolean()),
+        (
+            "source",
+            named_or_raw(&["gloves", "landmarks", "hand_joints"]),
+        ),
     ]);
     object(&[
         ("header", header_schema()),

@@ -85,8 +85,16 @@ JOINTS = ["HeadYaw", "HeadPitch", "LShoulderPitch", "LShoulderRoll", "LElbowYaw"
 
 
 # Where the joints start, as a robot just switched on.
+# Arms hanging, a little out and bent: inside Pepper's joint limits and clear of its body,
+# as a real robot always is (rolls of 0 are outside the limits and put the hands on the
+# hips, so the first motion from there counted as a collision in the soak).
 INITIAL_POSE = {name: 0.0 for name in JOINTS}
-INITIAL_POSE.update({"LShoulderPitch": 1.5, "RShoulderPitch": 1.5, "LHand": 0.6, "RHand": 0.6})
+INITIAL_POSE.update({
+    "LShoulderPitch": 1.5, "RShoulderPitch": 1.5,
+    "LShoulderRoll": 0.1, "RShoulderRoll": -0.1,
+    "LElbowRoll": -0.1, "RElbowRoll": 0.1,
+    "LHand": 0.6, "RHand": 0.6,
+})
 # --stop-short: joint -> the limit a reflex stops it at.
 REFLEXES = {}
 
