@@ -597,8 +597,19 @@ impl Sink {
             return;
         }
         // The person is back: a move to rest gives way to imitation.
-        if self.playing.take().is_some() {
+        let took_over = self.playing.take().is_some();
+        if took_over {
             let _ = self.robot.stop_motion();
+        }
+        // Imitation starts from where the robot is, not from the last command sent: it
+        // may be between keyframes, or still on a trajectory a sink killed before this
+        // one left running. The safety filter checks the motion from there, which is the
+        // motion the robot makes.
+        if took_over || !matches!(self.mode, Mode::Imitating { .. }) {
+            match self.robot.current_pose() {
+                Ok(here) => self.last_command = safe_pose(&here).0,
+                Err(e) => return self.robot_failed(e, now_ns, out),
+            }
         }
         self.mode = Mode::Imitating {
             last_pose_ns: now_ns,
@@ -1246,6 +1257,34 @@ mod tests {
                 u
             })
             .collect())
+    }
+
+    #[test]
+    fn imitation_starts_from_where_the_robot_is_not_from_the_last_command() {
+        // A trajectory the sink did not send (a killed sink's, still running) has taken the
+        // robot's right arm forward; the first imitated pose is filtered from there.
+        let dir = tempfile::tempdir().unwrap();
+        let mut sink = sink_with_log(dir.path(), SinkConfig::default());
+        let mut forward = REST_POSE;
+        forward[PepperJoint::RShoulderPitch.index()] = 0.3;
+        let left_running = crate::robot::Trajectory {
+            times: vec![1.0],
+            poses: vec![forward],
+        };
+        sink.robot.start_trajectory(&left_running).unwrap();
+        sink.robot.tick(1_500_000_000).unwrap();
+        assert_eq!(sink.last_command, REST_POSE);
+        let pose = Pose {
+            joints: forward,
+            ..Default::default()
+        };
+        let mut out = Vec::new();
+        sink.on_pose(&pose, 1_520_000_000, &mut out);
+        let sent = out.last().expect("a command");
+        assert_eq!(
+            sent.joints, forward,
+            "no motion: the robot is there already"
+        );
     }
 
     fn sink_with_log(dir: &Path, config: SinkConfig) -> Sink {

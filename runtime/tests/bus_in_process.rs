@@ -304,3 +304,28 @@ fn an_incompletely_written_message_is_refused_not_sent() {
     );
     assert!(bytes_reader.receive().unwrap().is_none());
 }
+
+#[test]
+fn a_wait_of_no_time_returns_rather_than_blocking() {
+    // iceoryx2's listener took a timeout under a microsecond as none at all and blocked
+    // until the next notification: with no publisher, forever.
+    let graph = isolate("zero-wait");
+    let (done, finished) = std::sync::mpsc::channel();
+    let name = graph.0.clone();
+    std::thread::spawn(move || {
+        let bus = Bus::on_graph(&name, "test").unwrap();
+        let bytes = bus.bytes_subscriber("gesticulate/zero-wait").unwrap();
+        let skeletons = bus
+            .subscriber(&services::SKELETON, Delivery::Lossless)
+            .unwrap();
+        let waits = (
+            bytes.wait(Duration::ZERO).unwrap(),
+            skeletons.next_timeout(Duration::from_nanos(300)).unwrap(),
+        );
+        done.send(waits).unwrap();
+    });
+    // Generous: a hang is what is tested, not a speed.
+    let (woken, none) = finished.recv_timeout(Duration::from_secs(30)).unwrap();
+    assert_eq!(woken, 0);
+    assert!(none.is_none());
+}

@@ -155,7 +155,7 @@ impl BytesSubscriber {
     /// queue, so a wait may end early with nothing taken).
     pub fn wait(&self, timeout: Duration) -> Result<u64, BusError> {
         self.listener
-            .timed_wait(|_| {}, timeout)
+            .timed_wait(|_| {}, super::node_loop::listener_timeout(timeout))
             .map_err(wait_err(&self.name))
     }
 }

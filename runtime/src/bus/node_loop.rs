@@ -170,6 +170,17 @@ impl Bus {
 /// most this much.
 const WAIT_SLICE: Duration = Duration::from_millis(50);
 
+/// The shortest wait handed to an iceoryx2 listener. Its unix-socket waiter sets the
+/// timeout as `SO_RCVTIMEO`, at microsecond resolution, where zero means no timeout: a wait
+/// of less than a microsecond blocked until the next notification, and forever when none
+/// came (a test hung on it, its deadline a few hundred nanoseconds away).
+const SHORTEST_WAIT: Duration = Duration::from_micros(10);
+
+/// `timeout` as handed to a listener's `timed_wait` (see [`SHORTEST_WAIT`]).
+pub(crate) fn listener_timeout(timeout: Duration) -> Duration {
+    timeout.max(SHORTEST_WAIT)
+}
+
 /// Polls `poll` until it gives a value or `timeout` passes, sleeping on `listener`
 /// between tries (never spinning). The blocking form for tools, tests and clients; nodes
 /// use [`Bus::run`].
@@ -187,6 +198,6 @@ pub(crate) fn wait_until<T>(
         if left.is_zero() {
             return Ok(None);
         }
-        let _ = listener.timed_wait(|_| {}, left.min(WAIT_SLICE));
+        let _ = listener.timed_wait(|_| {}, listener_timeout(left.min(WAIT_SLICE)));
     }
 }
