@@ -99,7 +99,8 @@ pub fn waving_person(phase: f32, intrinsics: &Intrinsics) -> Skeleton {
 
 /// The retargeter's motion filter's delay in live imitation (default settings): a person
 /// waving at 1 Hz, seen at 30 Hz with 5 mm of sensor jitter on the hands; each crossing
-/// of ShoulderPitch's mid level, filtered, against the same crossing unfiltered and
+/// of ElbowRoll's mid level (the wave swings the forearm; the upper arm holds still),
+/// filtered, against the same crossing unfiltered and
 /// without jitter. Recorded in the histogram as nanoseconds of delay, one a crossing.
 fn filter_delay(profile: Profile, intrinsics: &Intrinsics) -> Compute {
     use gesticulate_retargeter::quality::crossing_delays;
@@ -114,7 +115,7 @@ fn filter_delay(profile: Profile, intrinsics: &Intrinsics) -> Compute {
     let mut raw_config = RetargetConfig::default();
     raw_config.smoothing.enabled = false;
     let mut person = Retargeter::new(raw_config);
-    let joint = gesticulate_runtime::PepperJoint::LShoulderPitch.index();
+    let joint = gesticulate_runtime::PepperJoint::LElbowRoll.index();
     let mut jitter = 0x2545_f491_4f6c_dd1du64;
     let (mut times, mut reference, mut output) = (Vec::new(), Vec::new(), Vec::new());
     for i in 0..(seconds as f64 * RATE_HZ) as u64 {
