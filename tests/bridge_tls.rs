@@ -8,7 +8,6 @@
 
 mod support;
 
-use std::net::TcpListener;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::time::{Duration, Instant};
@@ -17,18 +16,10 @@ use gesticulate_runtime::bus::Bus;
 use gesticulate_runtime::clock::monotonic_ns;
 use gesticulate_runtime::msg::Skeleton;
 use gesticulate_runtime::services::{self, Delivery};
-use support::{gesticulate, lines_of, wait_for_line, StopOnDrop, PATIENCE};
+use support::{free_port, gesticulate, lines_of, wait_for_line, StopOnDrop, PATIENCE};
 
 const USER: &str = "robot-host";
 const PASSWORD: &str = "a test password";
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
 
 fn tls_file(name: &str) -> String {
     Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -9,7 +9,6 @@
 mod support;
 
 use std::collections::HashMap;
-use std::net::TcpListener;
 use std::path::Path;
 use std::process::{Child, Stdio};
 use std::time::{Duration, Instant};
@@ -19,15 +18,7 @@ use gesticulate_runtime::clock::monotonic_ns;
 use gesticulate_runtime::msg::Skeleton;
 use gesticulate_runtime::services::{self, Delivery};
 use gesticulate_runtime::UtteranceEnd;
-use support::{gesticulate, lines_of, wait_for_line, StopOnDrop, PATIENCE};
-
-fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port()
-}
+use support::{free_port, gesticulate, lines_of, wait_for_line, StopOnDrop, PATIENCE};
 
 /// `gesticulate run FILE` on the graph of `prefix`, its log lines on a channel (and on
 /// the test's stderr).

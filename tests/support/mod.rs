@@ -11,6 +11,15 @@ pub const BIN: &str = env!("CARGO_BIN_EXE_gesticulate");
 /// Generous: the machine may be busy building; nothing waits this long when things work.
 pub const PATIENCE: Duration = Duration::from_secs(60);
 
+/// A loopback TCP port free now (the OS's pick), for a listener a test starts next.
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
 /// The binary with `args`, on the graph of `prefix`.
 pub fn gesticulate(prefix: &str, args: &[&str]) -> Command {
     let mut c = Command::new(BIN);
