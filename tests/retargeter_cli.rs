@@ -1,15 +1,10 @@
 //! `gesticulate retarget` offline and `gesticulate hands --calibrate`, run as the binary.
 
-use std::path::Path;
+mod support;
+
 use std::process::Command;
 
-const BIN: &str = env!("CARGO_BIN_EXE_gesticulate");
-
-fn shared(rel: &str) -> std::path::PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared")
-        .join(rel)
-}
+use support::{shared, BIN};
 
 #[test]
 fn retarget_offline_writes_a_pose_csv_and_is_seeded() {

@@ -4,20 +4,16 @@
 //! gestures (`gesticulate_retargeter::quality`'s bars); what the sensor saw of the hands
 //! goes with the file, and a hands file of other frames is refused by name.
 
-use std::path::{Path, PathBuf};
+mod support;
+
+use std::path::Path;
 use std::process::Command;
 
 use gesticulate_publishers::recording::load_recording;
 use gesticulate_retargeter::{quality, retarget_frames, RetargetConfig};
 use gesticulate_runtime::csv::read_pose_csv;
 
-const BIN: &str = env!("CARGO_BIN_EXE_gesticulate");
-
-fn shared(rel: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("../shared/data")
-        .join(rel)
-}
+use support::{shared, BIN};
 
 fn run(args: &[&std::ffi::OsStr]) -> std::process::Output {
     let out = Command::new(BIN).args(args).output().unwrap();
@@ -31,7 +27,7 @@ fn run(args: &[&std::ffi::OsStr]) -> std::process::Output {
 
 #[test]
 fn the_talk_retargeted_with_defaults_is_clean_and_keeps_its_gestures() {
-    let talk = shared("kinect-v2/krajjat/sequence_ainhoa_trimmed.tsv");
+    let talk = shared("data/kinect-v2/krajjat/sequence_ainhoa_trimmed.tsv");
     if !talk.exists() {
         eprintln!("no {}: skipped", talk.display());
         return;
@@ -87,7 +83,7 @@ fn the_talk_retargeted_with_defaults_is_clean_and_keeps_its_gestures() {
 
 #[test]
 fn a_hands_file_of_other_frames_is_an_error_naming_it() {
-    let wave = shared("kinect-v2/laban/Ges01_wavehand.csv");
+    let wave = shared("data/kinect-v2/laban/Ges01_wavehand.csv");
     if !wave.exists() {
         eprintln!("no {}: skipped", wave.display());
         return;
@@ -124,32 +120,28 @@ fn a_hands_file_of_other_frames_is_an_error_naming_it() {
     }
     let other = dir.path().join("other.hands.csv");
     std::fs::write(&other, &shifted).unwrap();
-    let poses = dir.path().join("p.csv");
-    let out = Command::new(BIN)
-        .args(["retarget", "--input"])
-        .arg(&skeletons)
-        .arg("--output")
-        .arg(&poses)
-        .arg("--hands")
-        .arg(&other)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
+    // `retarget` of the skeletons (with `hands` as `--hands`, if any) fails; its stderr.
+    let refused = |hands: Option<&Path>| {
+        let mut retarget = Command::new(BIN);
+        retarget
+            .args(["retarget", "--input"])
+            .arg(&skeletons)
+            .arg("--output")
+            .arg(dir.path().join("p.csv"));
+        if let Some(hands) = hands {
+            retarget.arg("--hands").arg(hands);
+        }
+        let out = retarget.output().unwrap();
+        assert!(!out.status.success());
+        String::from_utf8_lossy(&out.stderr).into_owned()
+    };
+    let stderr = refused(Some(&other));
     assert!(
         stderr.contains("other.hands.csv:2:") && stderr.contains("matches no skeleton frame"),
         "{stderr}"
     );
     // The same file beside the skeletons (as a stale import would leave it) too.
     std::fs::write(&beside, &shifted).unwrap();
-    let out = Command::new(BIN)
-        .args(["retarget", "--input"])
-        .arg(&skeletons)
-        .arg("--output")
-        .arg(&poses)
-        .output()
-        .unwrap();
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success());
+    let stderr = refused(None);
     assert!(stderr.contains("wave.hands.csv:2:"), "{stderr}");
 }

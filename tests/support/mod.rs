@@ -11,6 +11,14 @@ pub const BIN: &str = env!("CARGO_BIN_EXE_gesticulate");
 /// Generous: the machine may be busy building; nothing waits this long when things work.
 pub const PATIENCE: Duration = Duration::from_secs(60);
 
+/// A file of the project's shared, read-only data (`../shared/`: recordings, images,
+/// models); tests skip when it is not there.
+pub fn shared(rel: &str) -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../shared")
+        .join(rel)
+}
+
 /// A loopback TCP port free now (the OS's pick), for a listener a test starts next.
 pub fn free_port() -> u16 {
     std::net::TcpListener::bind("127.0.0.1:0")
