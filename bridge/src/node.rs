@@ -39,6 +39,9 @@ const HELLO_TIMEOUT: Duration = Duration::from_millis(500);
 /// Handshakes while no peer is known, and once one is (clock estimates kept fresh).
 const HELLO_SEARCHING: Duration = Duration::from_millis(200);
 const HELLO_KNOWN: Duration = Duration::from_secs(1);
+/// Exchanges with a peer met for the first time, back to back (at most
+/// `peers::KEPT_EXCHANGES` are kept).
+const FIRST_EXCHANGES: usize = 4;
 /// How often "no peer yet" and counts of dropped samples are said.
 const REPORT_EVERY: Duration = Duration::from_secs(3);
 /// Camera frames are published here sized for VGA; the loan grows for bigger ones.
@@ -258,7 +261,13 @@ fn handshake(shared: Shared) -> anyhow::Result<()> {
             next = Instant::now();
         }
         if Instant::now() >= next && !last_peers.is_empty() {
-            ask(&shared, &key)?;
+            // A peer met for the first time: a few more exchanges at once, so its clock
+            // estimate (the quickest exchange's) does not rest on one slow round trip.
+            if ask(&shared, &key)? {
+                for _ in 1..FIRST_EXCHANGES {
+                    ask(&shared, &key)?;
+                }
+            }
             let known = shared.peers.lock().expect("peers lock").accepted().count() > 0;
             next = Instant::now() + if known { HELLO_KNOWN } else { HELLO_SEARCHING };
         }
@@ -267,7 +276,9 @@ fn handshake(shared: Shared) -> anyhow::Result<()> {
     Ok(())
 }
 
-fn ask(shared: &Shared, key: &str) -> anyhow::Result<()> {
+/// Asks every peer's clock; whether a peer answered for the first time.
+fn ask(shared: &Shared, key: &str) -> anyhow::Result<bool> {
+    let mut met = false;
     let asked = monotonic_ns();
     let hello = shared.peers.lock().expect("peers lock").hello(asked);
     let replies = shared
@@ -294,6 +305,7 @@ fn ask(shared: &Shared, key: &str) -> anyhow::Result<()> {
                     .lock()
                     .expect("peers lock")
                     .learn(asked, &answer, now);
+                met |= matches!(learnt, Learnt::NewPeer(_));
                 match learnt {
                     Learnt::NewPeer(o) => info!(
                         "handshake with graph {:016x}: clock offset {:+.3} ms, error at most {:.3} ms",
@@ -315,7 +327,7 @@ fn ask(shared: &Shared, key: &str) -> anyhow::Result<()> {
             ),
         }
     }
-    Ok(())
+    Ok(met)
 }
 
 /// A sample header for a message captured at `capture_ns`, sent now.
