@@ -1,6 +1,8 @@
 //! The whole demo graph driving a robot over the qi protocol: the official libqi
-//! (PyPI `qi`, `fake_naoqi.py`) stands in for NAOqi, with a voice that takes longer than
-//! the sink's estimate, so the gestures must be extended to the speech.
+//! (PyPI `qi`, `fake_naoqi.py`) stands in for NAOqi, with a voice slower than the sink's
+//! estimate: one that reports the bookmarks the sink puts before the words, whose beats
+//! the gestures must follow, and one that never does, to whose end the gestures must be
+//! extended.
 
 #[path = "../naoqi_sink/qi/tests/peer/mod.rs"]
 mod peer;
@@ -8,10 +10,13 @@ mod support;
 
 use std::process::{Command, Stdio};
 
+use gesticulate_naoqi_sink::rhythm::TaggedText;
 use gesticulate_runtime::pepper::{PepperJoint, JOINT_NAMES};
 use peer::{floats, strings, FakeNaoqi};
 
 const EXE: &str = env!("CARGO_BIN_EXE_gesticulate");
+/// The sentence of `demo --short`.
+const SHORT_SENTENCE: &str = "Hello! I learned to gesture by watching people.";
 
 /// `gesticulate demo --short ARGS --output OUT` on a graph of its own; its output and log.
 fn demo(args: &[&str], out: &std::path::Path, graph: &str) -> (std::process::Output, String) {
@@ -35,8 +40,13 @@ fn demo(args: &[&str], out: &std::path::Path, graph: &str) -> (std::process::Out
 #[test]
 fn the_demo_drives_a_libqi_robot_and_extends_gestures_to_a_slow_voice() {
     let Some(python) = peer::python() else { return };
-    // The short sentence is estimated at about 3.3 s; this voice takes 6.
-    let fake = FakeNaoqi::start_with(&python, "tcp://127.0.0.1:0", &["--say-seconds", "6"]);
+    // The short sentence is estimated at about 3.3 s; this voice takes 6, and never says
+    // where it is.
+    let fake = FakeNaoqi::start_with(
+        &python,
+        "tcp://127.0.0.1:0",
+        &["--say-seconds", "6", "--no-bookmarks"],
+    );
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("demo-out");
     let (run, log) = demo(&["--robot", &fake.url], &out, "robot");
@@ -45,14 +55,20 @@ fn the_demo_drives_a_libqi_robot_and_extends_gestures_to_a_slow_voice() {
         log.contains("extending the gestures"),
         "the gestures were extended:\n{log}"
     );
+    assert_eq!(
+        log.matches("sent no bookmark").count(),
+        1,
+        "a voice without bookmarks is logged once:\n{log}"
+    );
 
     // The robot was prepared, imitated the person, spoke and gestured, and was restored.
     let said = fake.calls_of("ALTextToSpeech", "say");
     assert_eq!(said.len(), 1);
-    assert_eq!(
-        said[0]["args"][0],
-        "Hello! I learned to gesture by watching people."
-    );
+    // With a bookmark before each word (this voice ignores them), the words as written.
+    let text = said[0]["args"][0].as_str().unwrap();
+    assert!(text.starts_with("\\mrk=1\\Hello!"), "{text}");
+    let words = |t: &str| TaggedText::parse(t).unwrap().plain();
+    assert_eq!(words(text), words(SHORT_SENTENCE));
     assert!(
         fake.calls_of("ALMotion", "setAngles").len() > 10,
         "imitation streamed"

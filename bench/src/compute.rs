@@ -11,6 +11,7 @@ use gesticulate_naoqi_sink::safety::filter_trajectory;
 use gesticulate_naoqi_sink::self_collision;
 use gesticulate_naoqi_sink::slicing::{choose_units, time_slice, SliceSettings};
 use gesticulate_naoqi_sink::timing::units_needed;
+use gesticulate_naoqi_sink::voice::{retime, VoiceMap};
 use gesticulate_publishers::glove::{classify_hands, BgrView, GloveConfig};
 use gesticulate_retargeter::{RetargetConfig, Retargeter};
 use gesticulate_runtime::pepper::REST_POSE;
@@ -357,6 +358,25 @@ pub fn run(profile: Profile) -> anyhow::Result<Vec<Compute>> {
         ),
         time: time_calls(calls(profile, true), |_| {
             black_box(filter_trajectory(&REST_POSE, &long, settings.speed_cap));
+            Ok(())
+        })?,
+        per_second: None,
+    });
+    // A re-anchor on the robot's voice (naoqi_sink/src/voice.rs), at its worst: early in
+    // the same utterance, the voice found 30 % slower, the whole rest re-timed and
+    // filtered again from where the robot is. It runs inside the sink's 20 ms cycle.
+    let planned = filter_trajectory(&REST_POSE, &long, settings.speed_cap).trajectory;
+    let (robot_s, voice_s) = (0.5, 0.6);
+    let voice = VoiceMap::line(robot_s, voice_s, 1.3);
+    let here = gesticulate_naoqi_sink::follow::trajectory_at(&REST_POSE, &planned, robot_s);
+    results.push(Compute {
+        name: format!(
+            "sink: re-anchor the rest of a {FILTERED_UTTERANCE_S} s utterance on the voice"
+        ),
+        time: time_calls(calls(profile, true), |_| {
+            let join = VoiceMap::joining(robot_s, voice_s, 1.0, &voice);
+            let (rest, _) = retime(&planned, &join, robot_s, voice_s);
+            black_box(filter_trajectory(&here, &rest, settings.speed_cap));
             Ok(())
         })?,
         per_second: None,

@@ -18,3 +18,4 @@ pub mod self_collision;
 pub mod sim;
 pub mod slicing;
 pub mod timing;
+pub mod voice;

@@ -21,6 +21,12 @@
 //! same connection without waiting, and a robot that stops short of what it was sent (a
 //! NAOqi reflex) is logged once per event ([`crate::readback`]).
 //!
+//! The voice's bookmarks (`\mrk=N\`, which the sink puts before the words) are followed
+//! through ALMemory's `ALTextToSpeech/CurrentBookMark`, subscribed to on each link as
+//! NAOqi's own clients do ([`Session::subscribe`]); each event is taken at the next
+//! [`Robot::tick`] and stamped with the sink's clock ([`Robot::voice_marks`]). A robot
+//! whose ALMemory will not subscribe is driven without them, on the plan.
+//!
 //! With `dry_run` the robot is connected and its pose read, but nothing that moves it is
 //! sent: each command is logged instead, and speech counts as done when the trajectory
 //! it goes with would have ended (by the sink's clock, from [`Robot::tick`]).
@@ -36,12 +42,12 @@ use gesticulate_runtime::PEPPER_JOINTS;
 use crate::known_robots::{self, TrustOnFirstUse};
 use crate::persist::{RobotOriginals, StateFile};
 use crate::readback::{FollowEvent, Readback, Tolerances, READBACK_INTERVAL_NS};
-use crate::robot::{Robot, RobotError, SimulatedSpeech, Trajectory};
+use crate::robot::{Robot, RobotError, SimulatedSpeech, Trajectory, VoiceMark};
 use gesticulate_qi::auth::Credentials;
 use gesticulate_qi::session::CALL_TIMEOUT;
 use gesticulate_qi::{
     CertificateCheck, Endpoint, Fingerprint, PendingCall, QiError, Secret, ServiceProxy, Session,
-    Signature, Value,
+    Signature, Subscription, Value,
 };
 
 /// `wakeUp` may take a few seconds on the robot.
@@ -52,6 +58,8 @@ const MAX_POSES_IN_FLIGHT: usize = 32;
 const SPEECH_POLL_NS: u64 = 200_000_000;
 /// ALMemory's key for "the last text is done" (1) or "a text is being said" (0).
 const TEXT_DONE_KEY: &str = "ALTextToSpeech/TextDone";
+/// ALMemory's key for the last bookmark (`\mrk=N\`) the voice reached.
+const BOOKMARK_KEY: &str = "ALTextToSpeech/CurrentBookMark";
 
 /// Environment variable the robot's password is read from.
 pub const PASSWORD_ENV: &str = "GESTICULATE_ROBOT_PASSWORD";
@@ -131,6 +139,8 @@ struct Link {
     speaking_movement: Option<ServiceProxy>,
     autonomous_life: Option<ServiceProxy>,
     memory: Option<ServiceProxy>,
+    /// The voice's bookmarks (none: ALMemory would not subscribe, or is not there).
+    bookmarks: Option<Subscription>,
 }
 
 impl Link {
@@ -304,7 +314,21 @@ impl NaoqiRobot {
             }
             Err(e) => Err(robot_error(e)),
         };
+        // A dry run never speaks: no voice to follow, and nothing asked of the robot but
+        // its pose.
+        let bookmarks = match (!self.dry_run).then(|| session.subscribe(BOOKMARK_KEY)) {
+            None => None,
+            Some(Ok(s)) => Some(s),
+            Some(Err(e)) => {
+                tracing::warn!(
+                    key = BOOKMARK_KEY,
+                    "cannot follow the voice's bookmarks ({e}): the gestures follow the plan alone"
+                );
+                None
+            }
+        };
         Ok(Link {
+            bookmarks,
             motion: session.service("ALMotion").map_err(robot_error)?,
             speech: session.service("ALTextToSpeech").map_err(robot_error)?,
             speaking_movement: optional("ALSpeakingMovement")?,
@@ -587,6 +611,12 @@ fn log_follow_event(event: &FollowEvent, robot: &Endpoint) {
     }
 }
 
+/// A bookmark's number from a `CurrentBookMark` event (an int, inside a dynamic).
+fn bookmark_number(value: &Value) -> Option<u32> {
+    let n = value.undynamic().as_f64()?;
+    (n.fract() == 0.0 && (0.0..=f64::from(u32::MAX)).contains(&n)).then_some(n as u32)
+}
+
 /// `getAngles`' arguments: every joint, sensed (not the last command).
 fn sensed_angles_args() -> [Value; 2] {
     [joint_names(), Value::Bool(true)]
@@ -739,6 +769,10 @@ impl Robot for NaoqiRobot {
             return Ok(());
         }
         self.adopted_speech = None;
+        // Bookmarks of a speech before this one, not taken yet, are not this one's.
+        if let Some(bookmarks) = self.link.as_ref().and_then(|l| l.bookmarks.as_ref()) {
+            while let Ok(Some(_)) = bookmarks.try_recv() {}
+        }
         self.speech = Some(self.send(
             Svc::Speech,
             "say",
@@ -759,6 +793,26 @@ impl Robot for NaoqiRobot {
             asked: None,
         });
         Ok(())
+    }
+
+    fn hears_bookmarks(&self) -> bool {
+        !self.dry_run && self.link.as_ref().is_some_and(|l| l.bookmarks.is_some())
+    }
+
+    fn voice_marks(&mut self, marks: &mut Vec<VoiceMark>) {
+        let Some(bookmarks) = self.link.as_ref().and_then(|l| l.bookmarks.as_ref()) else {
+            return;
+        };
+        // A lost connection ends the loop; the next call reconnects and subscribes again.
+        while let Ok(Some(value)) = bookmarks.try_recv() {
+            match bookmark_number(&value) {
+                Some(number) => marks.push(VoiceMark {
+                    number,
+                    at_ns: self.now_ns,
+                }),
+                None => tracing::debug!(?value, "a bookmark event that is not a bookmark number"),
+            }
+        }
     }
 
     fn speech_done(&mut self) -> Result<bool, RobotError> {
@@ -902,6 +956,23 @@ mod tests {
         t.poses[1][4] = f32::NAN;
         assert!(validate(&t).is_err());
         assert!(validate(&Trajectory::default()).is_err());
+    }
+
+    #[test]
+    fn bookmark_events_are_whole_numbers_or_nothing() {
+        let dynamic = |v| Value::Dynamic(Box::new(v));
+        assert_eq!(bookmark_number(&dynamic(Value::Int32(7))), Some(7));
+        assert_eq!(bookmark_number(&Value::UInt32(u32::MAX)), Some(u32::MAX));
+        for junk in [
+            Value::Int32(-1),
+            Value::Double(2.5),
+            Value::Double(f64::NAN),
+            Value::Int64(1 << 40),
+            Value::String("3".into()),
+            Value::Void,
+        ] {
+            assert_eq!(bookmark_number(&dynamic(junk.clone())), None, "{junk:?}");
+        }
     }
 
     #[test]

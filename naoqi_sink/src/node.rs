@@ -15,6 +15,13 @@
 //!   with its NAOqi tags, espeak-ng only its words, and malformed tags are refused. Every
 //!   keyframe is published on `gesticulate/robot` as it falls due (`send_ns` = when the
 //!   robot is to be there), between `UtteranceStarted` and `UtteranceDone`.
+//! - On a robot whose voice reports bookmarks (NAOqi), a beat plan is kept in step with
+//!   the voice itself ([`crate::voice`]): the robot is sent the text with a bookmark
+//!   before each word, and each bookmark the voice reaches says where it is on the plan's
+//!   clock; when the next beat would be more than [`crate::voice::REANCHOR_S`] off the
+//!   voice, the rest of the plan is re-timed on the voice's clock and sent from where the
+//!   robot is. The voice's rate over an utterance scales the plans of the next ones. A
+//!   voice that sends no bookmark leaves the gestures on the plan (logged once).
 //! - The speech the robot actually speaks rules: when it ends early the gestures are
 //!   trimmed and the robot goes to rest; when it is still going on as the gestures would
 //!   fade into rest, `extend_s` more are planned from where the robot is, as often as
@@ -49,14 +56,16 @@ use gesticulate_runtime::{
 use crate::beats::{plan_beats, BeatSettings};
 use crate::config::SinkConfig;
 use crate::duration::Estimators;
+use crate::follow::trajectory_at;
 use crate::persist::{
     boot_id, remaining_plan, SavedQueued, SavedTrajectory, SavedUtterance, SpeechBeats, StateFile,
 };
 use crate::rhythm::TaggedText;
-use crate::robot::{Robot, RobotError};
+use crate::robot::{Robot, RobotError, Trajectory, VoiceMark};
 use crate::safety::{filter_step, filter_trajectory, safe_pose, Filtered, JointPose};
 use crate::slicing::{choose_units, rest_trajectory, time_slice, SliceSettings};
 use crate::timing::{unit_requests, units_needed};
+use crate::voice::{insert_bookmarks, reanchor_on, retime, VoiceClock, VoiceMap, RATE_RANGE};
 
 /// Longest step a streamed command is sized for, seconds: after a gap in the poses the
 /// first command moves no more than this much motion's worth.
@@ -79,6 +88,9 @@ const EXTEND_LEAD_NS: u64 = 20_000_000;
 /// estimate: the last unit's fade into rest overlaps the last words by design, and the
 /// robot reports the end of `say` a little late.
 const EXTEND_SLACK_S: f64 = 0.2;
+/// How long past the first bookmark's planned time (at the slowest rate followed) the
+/// sink waits for it before taking the voice to send none, s.
+const FIRST_BOOKMARK_WAIT_S: f64 = 1.5;
 
 /// Where `gesticulate/robot` messages go.
 pub trait Outbox {
@@ -134,6 +146,32 @@ struct Playing {
     extend_at_ns: Option<u64>,
     /// Extensions so far (each `extend_s` of gestures).
     extensions: u32,
+    /// The voice this trajectory keeps in step with (none: it follows its plan alone).
+    voice: Option<Box<VoiceFollow>>,
+}
+
+/// A beat plan kept in step with the robot's voice by its bookmarks ([`crate::voice`]).
+#[derive(Debug, Clone)]
+struct VoiceFollow {
+    clock: VoiceClock,
+    /// The map the trajectory on the robot follows now.
+    sent: VoiceMap,
+    /// The utterance's whole filtered plan, its times from the speech's start.
+    plan: Trajectory,
+    /// Where the trajectory on the robot started from.
+    from: JointPose,
+    /// The plan's beats and the end of its gestures (plan s, sorted): what must stay in
+    /// step with the voice.
+    events_s: Vec<f32>,
+    /// The plan's poses before the fade into rest.
+    gesture_poses: usize,
+    /// The speech's planned length, s.
+    speech_s: f32,
+    /// The voice's rate the plan was scaled by ([`Sink::voice_rate`]).
+    plan_rate: f64,
+    speech_started_ns: u64,
+    /// No bookmark heard by then: the voice sends none.
+    first_deadline_ns: u64,
 }
 
 impl Playing {
@@ -152,6 +190,9 @@ struct Speaking {
     started_ns: u64,
     /// The expected end of the speech, pushed later as the speech outlasts it.
     speech_end_ns: u64,
+    /// The voice's rate against the estimate, as its bookmarks measure it (none: not
+    /// measured).
+    voice_rate: Option<f64>,
 }
 
 /// What the sink does when no utterance plays.
@@ -165,6 +206,15 @@ enum Mode {
     Holding {
         until_ns: u64,
     },
+}
+
+/// An utterance's (or extension's) trajectory, filtered, before it is started.
+struct Planned {
+    filtered: Filtered,
+    /// Its poses before the fade into rest.
+    gesture_poses: usize,
+    /// Its beats, s (none: not planned on beats).
+    beats: Vec<f32>,
 }
 
 /// The sink's state.
@@ -194,6 +244,13 @@ pub struct Sink {
     avoiding_collision: bool,
     /// Stopped by `gesticulate stop` and not released: nothing moves the robot.
     stopped: bool,
+    /// The robot's voice against the estimates, voice seconds per estimated second, as
+    /// the bookmarks of the last utterance measured it: the next plans are scaled by it.
+    voice_rate: f64,
+    /// The bookmarks taken from the robot this cycle (kept: the cycle allocates nothing).
+    marks: Vec<VoiceMark>,
+    /// A voice sent no bookmark already (later ones are logged at debug).
+    bookmarks_missing_logged: bool,
 }
 
 fn event(
@@ -253,6 +310,9 @@ impl Sink {
             state: None,
             avoiding_collision: false,
             stopped: false,
+            voice_rate: 1.0,
+            marks: Vec::with_capacity(64),
+            bookmarks_missing_logged: false,
         }
     }
 
@@ -310,6 +370,7 @@ impl Sink {
                     capture_ns: u.capture_ns,
                     started_ns: u.started_ns,
                     speech_end_ns: u.speech_end_ns,
+                    voice_rate: None,
                 });
             }
             // Whatever the dead sink left moving or speaking is stopped again.
@@ -329,6 +390,7 @@ impl Sink {
             capture_ns: u.capture_ns,
             started_ns: u.started_ns,
             speech_end_ns: u.speech_end_ns,
+            voice_rate: None,
         });
         if !same_boot {
             tracing::info!(id = u.id, "utterance of an earlier boot: done");
@@ -366,7 +428,7 @@ impl Sink {
             // The dead sink's trajectory may still run on the robot: this one takes over,
             // from where the robot has got to.
             filtered = match self.refit_from_robot(filtered) {
-                Ok(f) => f,
+                Ok((f, _)) => f,
                 Err(e) => return self.robot_failed(e, now_ns, out),
             };
             if let Err(e) = self.robot.start_trajectory(&filtered.trajectory) {
@@ -389,6 +451,7 @@ impl Sink {
             resting_tail: u.resting_tail,
             extend_at_ns,
             extensions: u.extensions,
+            voice: None,
         });
     }
 
@@ -481,6 +544,22 @@ impl Sink {
         done.status = end as u8;
         out.publish(done);
         tracing::info!(id, ?end, "utterance done");
+        let measured = self
+            .speaking
+            .as_ref()
+            .filter(|s| s.id == id && end == UtteranceEnd::Finished)
+            .and_then(|s| s.voice_rate);
+        if let Some(rate) = measured {
+            let rate = rate.clamp(RATE_RANGE.0, RATE_RANGE.1);
+            if (rate - self.voice_rate).abs() > 0.05 {
+                tracing::info!(
+                    id,
+                    "the robot's voice takes {rate:.2} times the estimate: the next \
+                     utterances are planned at its pace"
+                );
+            }
+            self.voice_rate = rate;
+        }
         if self.playing.as_ref().is_some_and(|p| p.id == id) {
             self.playing = None;
         }
@@ -686,7 +765,9 @@ impl Sink {
         if let Err(e) = self.robot.tick(now_ns) {
             self.robot_failed(e, now_ns, out);
         }
+        // Due keyframes first: they were reached before a re-anchor replaces the rest.
         self.publish_due(now_ns, out);
+        self.follow_voice(now_ns, out);
         self.extend_if_speaking(now_ns, units, out);
         self.finish_if_done(now_ns, out);
         if self.playing.is_none() && now_ns >= self.retry_at_ns {
@@ -827,7 +908,7 @@ impl Sink {
         part: u32,
         beats: Option<(&SpeechBeats, f32)>,
         source: &mut dyn UnitsSource,
-    ) -> Option<(Filtered, usize)> {
+    ) -> Option<Planned> {
         let wanted = units as usize * self.config.candidates as usize;
         let mut candidates = Vec::with_capacity(wanted);
         for (k, count) in unit_requests(wanted as u32).into_iter().enumerate() {
@@ -847,6 +928,7 @@ impl Sink {
                 }
             }
         }
+        let mut beat_times = Vec::new();
         let sliced = match beats {
             Some((beats, duration_s)) if !candidates.is_empty() => {
                 let planned = plan_beats(
@@ -858,10 +940,12 @@ impl Sink {
                     &self.slicing,
                     &self.beat_settings,
                 );
+                let at: Vec<String> = planned.beats.iter().map(|b| format!("{b:.3}")).collect();
                 tracing::info!(
                     id,
                     beats = planned.beats.len(),
                     onsets = beats.onsets_s.len(),
+                    at_s = at.join(" "),
                     "gestures planned on the beats of the words{}",
                     if planned.beats.is_empty() {
                         " (none fits: the units in a row)"
@@ -869,6 +953,7 @@ impl Sink {
                         ""
                     }
                 );
+                beat_times = planned.beats;
                 planned.sliced
             }
             _ => {
@@ -891,7 +976,11 @@ impl Sink {
                 "safety filter changed values"
             );
         }
-        Some((filtered, sliced.gesture_poses))
+        Some(Planned {
+            filtered,
+            gesture_poses: sliced.gesture_poses,
+            beats: beat_times,
+        })
     }
 
     /// When to decide on extending a trajectory started at `start_ns`: as `filtered`'s
@@ -929,12 +1018,22 @@ impl Sink {
                 return self.robot_failed(e, now_ns, out);
             }
         };
-        let (filtered, gesture_poses) = match self.plan(
+        // A voice measured slower or faster than the estimates: the plan at its pace.
+        let plan_rate = self.voice_rate;
+        let (beats, speech_s, units) = match &q.beats {
+            Some(b) if plan_rate != 1.0 => {
+                let speech_s = q.duration_s * plan_rate as f32;
+                let units = units_needed(speech_s, self.config.pose_rate_hz).max(1);
+                (Some(b.scaled(plan_rate as f32)), speech_s, units)
+            }
+            _ => (q.beats.clone(), q.duration_s, q.units),
+        };
+        let planned = match self.plan(
             &start,
-            q.units,
+            units,
             q.id,
             0,
-            q.beats.as_ref().map(|b| (b, q.duration_s)),
+            beats.as_ref().map(|b| (b, speech_s)),
             source,
         ) {
             Some(planned) => planned,
@@ -944,10 +1043,14 @@ impl Sink {
                 tracing::warn!(id = q.id, "speaking without gestures");
                 let rest =
                     rest_trajectory(&start, self.config.rest_speed, self.config.pose_rate_hz);
-                (filter_trajectory(&start, &rest, self.config.speed_cap), 0)
+                Planned {
+                    filtered: filter_trajectory(&start, &rest, self.config.speed_cap),
+                    gesture_poses: 0,
+                    beats: Vec::new(),
+                }
             }
         };
-        let filtered = match self.refit_from_robot(filtered) {
+        let (filtered, here) = match self.refit_from_robot(planned.filtered) {
             Ok(f) => f,
             Err(e) => {
                 self.queue.push_front(q);
@@ -958,15 +1061,24 @@ impl Sink {
             self.queue.push_front(q);
             return self.robot_failed(e, now_ns, out);
         }
-        if let Err(e) = self.robot.start_speech(&q.text, q.duration_s) {
+        // A voice that tells where it is gets a bookmark before each word.
+        let bookmarked = beats
+            .as_ref()
+            .filter(|b| planned.gesture_poses > 0 && !b.words.is_empty())
+            .filter(|_| self.robot.hears_bookmarks())
+            .map(|b| insert_bookmarks(&q.text, &b.words));
+        let said = bookmarked.as_ref().map_or(q.text.as_str(), |b| &b.text);
+        if let Err(e) = self.robot.start_speech(said, speech_s) {
             tracing::warn!(id = q.id, "speech did not start: {e}");
         }
         tracing::info!(
             id = q.id,
-            units = if gesture_poses > 0 { q.units } else { 0 },
+            units = if planned.gesture_poses > 0 { units } else { 0 },
+            beats = planned.beats.len(),
+            bookmarks = bookmarked.as_ref().map_or(0, |b| b.plan_s.len()),
             poses = filtered.trajectory.poses.len(),
             trajectory_s = filtered.trajectory.duration(),
-            speech_s = q.duration_s,
+            speech_s,
             "utterance started"
         );
         out.publish(event(
@@ -983,19 +1095,143 @@ impl Sink {
             text: q.text.clone(),
             capture_ns: q.capture_ns,
             started_ns: now_ns,
-            speech_end_ns: now_ns + (f64::from(q.duration_s.max(0.0)) * 1e9) as u64,
+            speech_end_ns: now_ns + (f64::from(speech_s.max(0.0)) * 1e9) as u64,
+            voice_rate: None,
+        });
+        let voice = bookmarked.map(|b| {
+            let mut events_s = planned.beats;
+            if let Some(&fade_s) = planned
+                .gesture_poses
+                .checked_sub(1)
+                .and_then(|i| filtered.trajectory.times.get(i))
+            {
+                events_s.push(fade_s);
+            }
+            events_s.sort_by(f32::total_cmp);
+            let first_s = f64::from(b.plan_s.first().copied().unwrap_or(0.0));
+            let wait_s = first_s * RATE_RANGE.1 + FIRST_BOOKMARK_WAIT_S;
+            Box::new(VoiceFollow {
+                clock: VoiceClock::new(&b),
+                sent: VoiceMap::PLAN,
+                plan: filtered.trajectory.clone(),
+                from: here,
+                events_s,
+                gesture_poses: planned.gesture_poses,
+                speech_s,
+                plan_rate,
+                speech_started_ns: now_ns,
+                first_deadline_ns: now_ns + (wait_s * 1e9) as u64,
+            })
         });
         self.playing = Some(Playing {
             id: q.id,
             capture_ns: q.capture_ns,
-            extend_at_ns: self.extend_at(&filtered, gesture_poses, now_ns, Some(q.duration_s)),
+            extend_at_ns: self.extend_at(&filtered, planned.gesture_poses, now_ns, Some(speech_s)),
             filtered,
             start_ns: now_ns,
             published: 0,
             resting_tail: false,
             extensions: 0,
+            voice,
         });
         self.persist();
+    }
+
+    /// Takes the bookmarks the robot's voice reached and, when the voice has drifted from
+    /// the plan, re-times the rest of the utterance on the voice's clock and sends it from
+    /// where the robot is now ([`crate::voice`]). A voice that sends no bookmark in time
+    /// leaves the plan as it is.
+    fn follow_voice(&mut self, now_ns: u64, out: &mut dyn Outbox) {
+        self.marks.clear();
+        self.robot.voice_marks(&mut self.marks);
+        let Some(mut p) = self.playing.take() else {
+            return;
+        };
+        let result = self.keep_in_step(&mut p, now_ns);
+        self.playing = Some(p);
+        match result {
+            Ok(true) => self.persist(),
+            Ok(false) => {}
+            Err(e) => self.robot_failed(e, now_ns, out),
+        }
+    }
+
+    /// [`Sink::follow_voice`] for `p` (taken out of `self.playing`); true when it was
+    /// re-anchored.
+    fn keep_in_step(&mut self, p: &mut Playing, now_ns: u64) -> Result<bool, RobotError> {
+        let Some(v) = p.voice.as_deref_mut() else {
+            return Ok(false);
+        };
+        let mut heard = false;
+        for mark in &self.marks {
+            let voice_s = secs(mark.at_ns.saturating_sub(v.speech_started_ns));
+            heard |= v.clock.heard(mark.number, voice_s);
+        }
+        if heard {
+            if let Some(s) = self.speaking.as_mut().filter(|s| s.id == p.id) {
+                s.voice_rate = v.clock.overall_rate().map(|r| r * v.plan_rate);
+            }
+        }
+        if !heard && v.clock.heard_any() {
+            // The voice's clock changes only with a bookmark: nothing new to follow.
+            return Ok(false);
+        }
+        if !v.clock.heard_any() {
+            if now_ns >= v.first_deadline_ns {
+                let waited_s = secs(now_ns - v.speech_started_ns);
+                if std::mem::replace(&mut self.bookmarks_missing_logged, true) {
+                    tracing::debug!(id = p.id, "no bookmark from the voice: on the plan");
+                } else {
+                    tracing::warn!(
+                        id = p.id,
+                        "the robot's voice sent no bookmark in {waited_s:.1} s: the gestures \
+                         follow the plan, not the voice (logged once; later ones at debug)"
+                    );
+                }
+                p.voice = None;
+            }
+            return Ok(false);
+        }
+        let voice_now_s = secs(now_ns.saturating_sub(v.speech_started_ns));
+        let voice = v.clock.map();
+        let robot_plan_s = v.sent.plan_s(voice_now_s);
+        let Some(event_s) = reanchor_on(&v.sent, &voice, &v.events_s, robot_plan_s) else {
+            return Ok(false);
+        };
+        let map = VoiceMap::joining(robot_plan_s, voice_now_s, event_s, &voice);
+        let (rest, dropped) = retime(&v.plan, &map, robot_plan_s, voice_now_s);
+        if rest.poses.is_empty() {
+            return Ok(false);
+        }
+        // Where the robot is, as the trajectory it follows has it: asking it would take a
+        // round trip, and stopping it first would show as a halt.
+        let here = trajectory_at(
+            &v.from,
+            &p.filtered.trajectory,
+            secs(now_ns.saturating_sub(p.start_ns)),
+        );
+        let filtered = filter_trajectory(&here, &rest, self.config.speed_cap);
+        // A new angleInterpolation on the same joints takes over from the one running.
+        self.robot.start_trajectory(&filtered.trajectory)?;
+        tracing::info!(
+            id = p.id,
+            rate = format!("{:.2}", voice.rate),
+            drift_s = format!("{:+.2}", voice.voice_s(event_s) - v.sent.voice_s(event_s)),
+            "the voice is off the plan: re-anchoring the rest of the utterance on it"
+        );
+        v.sent = map;
+        v.from = here;
+        let speech_left_s = (map.voice_s(f64::from(v.speech_s)) - voice_now_s).max(0.0);
+        let gesture_poses = v.gesture_poses.saturating_sub(dropped);
+        p.extend_at_ns =
+            self.extend_at(&filtered, gesture_poses, now_ns, Some(speech_left_s as f32));
+        p.filtered = filtered;
+        p.start_ns = now_ns;
+        p.published = 0;
+        if let Some(s) = self.speaking.as_mut().filter(|s| s.id == p.id) {
+            s.speech_end_ns = now_ns + (speech_left_s * 1e9) as u64;
+        }
+        Ok(true)
     }
 
     /// The speech outlasts its estimate: just before the gestures fade into rest, while
@@ -1029,13 +1265,16 @@ impl Sink {
             Err(e) => return self.robot_failed(e, now_ns, out),
         };
         let units = units_needed(self.config.extend_s, self.config.pose_rate_hz).max(1);
-        let Some((filtered, gesture_poses)) =
-            self.plan(&start, units, id, extensions, None, source)
+        let Some(Planned {
+            filtered,
+            gesture_poses,
+            ..
+        }) = self.plan(&start, units, id, extensions, None, source)
         else {
             return;
         };
         let filtered = match self.refit_from_robot(filtered) {
-            Ok(f) => f,
+            Ok((f, _)) => f,
             Err(e) => return self.robot_failed(e, now_ns, out),
         };
         if let Err(e) = self.robot.start_trajectory(&filtered.trajectory) {
@@ -1056,6 +1295,7 @@ impl Sink {
             published: 0,
             resting_tail: false,
             extensions,
+            voice: None,
         });
         // The speech lasts at least as long as the gestures now planned for it.
         let extended_to = now_ns + (f64::from(self.config.extend_s) * 1e9) as u64;
@@ -1069,7 +1309,7 @@ impl Sink {
     /// Planning waits for the generator (seconds, when it is being restarted) while the
     /// robot goes on moving: a trajectory planned from the pose read before would start
     /// with a jump from where the robot has got to since.
-    fn refit_from_robot(&mut self, planned: Filtered) -> Result<Filtered, RobotError> {
+    fn refit_from_robot(&mut self, planned: Filtered) -> Result<(Filtered, JointPose), RobotError> {
         let _ = self.robot.stop_motion();
         let here = safe_pose(&self.robot.current_pose()?).0;
         let mut refit = filter_trajectory(&here, &planned.trajectory, self.config.speed_cap);
@@ -1077,7 +1317,7 @@ impl Sink {
             *total = (*total).max(*before);
         }
         refit.avoided_collisions = refit.avoided_collisions.max(planned.avoided_collisions);
-        Ok(refit)
+        Ok((refit, here))
     }
 
     /// Starts a gentle move to rest as utterance `id` (0: no utterance). False when the
@@ -1108,6 +1348,7 @@ impl Sink {
             resting_tail: true,
             extend_at_ns: None,
             extensions: 0,
+            voice: None,
         });
         if id != 0 {
             self.persist();
@@ -1389,6 +1630,8 @@ mod tests {
         speech_s: f64,
         started_ns: Option<u64>,
         now_ns: u64,
+        /// Its voice's bookmarks (none: it reports none).
+        bookmarking: Option<Bookmarking>,
     }
 
     impl crate::robot::Robot for TimedSpeech {
@@ -1409,7 +1652,22 @@ mod tests {
         }
         fn start_speech(&mut self, text: &str, expected_s: f32) -> Result<(), RobotError> {
             self.started_ns = Some(self.now_ns);
+            if let Some(b) = &mut self.bookmarking {
+                b.start(text);
+            }
             self.inner.start_speech(text, expected_s)
+        }
+        fn hears_bookmarks(&self) -> bool {
+            self.bookmarking.as_ref().is_some_and(|b| b.voice.hears)
+        }
+        fn voice_marks(&mut self, marks: &mut Vec<VoiceMark>) {
+            if let (Some(b), Some(started)) = (&mut self.bookmarking, self.started_ns) {
+                b.reached(
+                    secs(self.now_ns.saturating_sub(started)),
+                    self.now_ns,
+                    marks,
+                );
+            }
         }
         fn speech_done(&mut self) -> Result<bool, RobotError> {
             Ok(self
@@ -1442,6 +1700,7 @@ mod tests {
             speech_s,
             started_ns: None,
             now_ns: 0,
+            bookmarking: None,
         };
         Sink::new(config, Box::new(robot), 0)
     }
@@ -2028,14 +2287,8 @@ mod tests {
     fn with_espeak_the_gestures_beat_on_the_stressed_syllables_and_end_with_the_voice() {
         use crate::beats::{beat_align_score, kinematic_beats, shifted_beats, MeasureSettings};
         let dir = tempfile::tempdir().unwrap();
-        let text = "Today we will talk about gestures, and how robots learn them by watching people speak.";
-        let mut sink = sink_with_log(dir.path(), espeak_config());
-        let r = sink.accept(&request(text, None), 0);
-        assert_eq!(r.accepted, 1, "{}", r.reason());
-        let beats = sink.queue[0]
-            .beats
-            .clone()
-            .expect("a rhythm from espeak-ng");
+        let text = VOICED_TEXT;
+        let (r, beats) = espeak_timing(dir.path(), text);
         assert!(beats.onsets_s.len() >= 6, "{beats:?}");
         let mut sink = timed_speech_sink(dir.path(), f64::from(r.duration_s), espeak_config());
         sink.accept(&request(text, None), 0);
@@ -2174,5 +2427,308 @@ mod tests {
         let mut second = sink_with_log(dir.path(), espeak_config());
         second.recover(state.clone(), 0, &mut Vec::new());
         assert_eq!(second.queue[0].beats, state.load().unwrap().queue[0].beats);
+    }
+
+    /// The voice of a [`TimedSpeech`] robot that reports its bookmarks: it starts
+    /// `delay_s` after `say` and reaches the k-th bookmark of its text at
+    /// `delay_s + rate * words_s[k]`, the words' starts as the sink planned them (with
+    /// `rate` 1.3: 30 % slower).
+    struct Bookmarking {
+        voice: Voice,
+        words_s: Vec<f32>,
+        /// Bookmark numbers of the text being said, in order.
+        marks: Vec<u32>,
+        /// Every text it was given.
+        said: Said,
+        next: usize,
+    }
+
+    #[derive(Debug, Clone, Copy)]
+    struct Voice {
+        rate: f64,
+        delay_s: f64,
+        /// Says it reports bookmarks.
+        hears: bool,
+        /// Does report them (a voice may read them and never say so).
+        reports: bool,
+    }
+
+    impl Bookmarking {
+        fn start(&mut self, text: &str) {
+            self.marks = crate::rhythm::parse_tts_tags(text)
+                .unwrap()
+                .iter()
+                .filter_map(|t| match t {
+                    crate::rhythm::TtsToken::Mark { id } => Some(*id),
+                    _ => None,
+                })
+                .collect();
+            self.said.borrow_mut().push(text.to_string());
+            self.next = 0;
+        }
+
+        /// The bookmarks reached `elapsed_s` into the speech, at `now_ns`.
+        fn reached(&mut self, elapsed_s: f64, now_ns: u64, marks: &mut Vec<VoiceMark>) {
+            let Voice {
+                rate,
+                delay_s,
+                reports,
+                ..
+            } = self.voice;
+            while reports && self.next < self.marks.len().min(self.words_s.len()) {
+                if elapsed_s < delay_s + rate * f64::from(self.words_s[self.next]) {
+                    break;
+                }
+                marks.push(VoiceMark {
+                    number: self.marks[self.next],
+                    at_ns: now_ns,
+                });
+                self.next += 1;
+            }
+        }
+    }
+
+    /// The sink's answer to `text` with the espeak-ng estimator, and the rhythm it plans on.
+    fn espeak_timing(dir: &Path, text: &str) -> (SpeechResponse, SpeechBeats) {
+        let mut probe = sink_with_log(dir, espeak_config());
+        let r = probe.accept(&request(text, None), 0);
+        assert_eq!(r.accepted, 1, "{}", r.reason());
+        let beats = probe.queue[0].beats.clone();
+        (r, beats.expect("a rhythm from espeak-ng"))
+    }
+
+    const VOICED_TEXT: &str =
+        "Today we will talk about gestures, and how robots learn them by watching people speak.";
+
+    /// A sink whose robot's voice takes `rate` times the espeak-ng estimate of
+    /// [`VOICED_TEXT`], after `delay_s`; the text accepted, and its estimated rhythm.
+    fn voiced_sink(dir: &Path, voice: Voice, text: &str) -> (Sink, SpeechBeats, f32, Said) {
+        let (r, beats) = espeak_timing(dir, text);
+        let voice_s = voice.delay_s + voice.rate * f64::from(r.duration_s);
+        let said = Said::default();
+        let robot = TimedSpeech {
+            inner: LogRobot::create(&dir.join("cmd.csv")).unwrap(),
+            speech_s: voice_s,
+            started_ns: None,
+            now_ns: 0,
+            bookmarking: Some(Bookmarking {
+                voice,
+                words_s: beats.words.iter().map(|w| w.1).collect(),
+                marks: Vec::new(),
+                said: said.clone(),
+                next: 0,
+            }),
+        };
+        let mut sink = Sink::new(espeak_config(), Box::new(robot), 0);
+        assert_eq!(sink.accept(&request(text, None), 0).accepted, 1);
+        (sink, beats, r.duration_s, said)
+    }
+
+    type Said = std::rc::Rc<std::cell::RefCell<Vec<String>>>;
+
+    const SLOWER: Voice = Voice {
+        rate: 1.3,
+        delay_s: 0.1,
+        hears: true,
+        reports: true,
+    };
+
+    /// Runs `sink` until utterance 1 has started; its planned beats (s from its start)
+    /// and the poses the plan has at them.
+    fn started_beats(sink: &mut Sink, out: &mut Vec<RobotCommand>) -> (u64, Vec<(f32, JointPose)>) {
+        let t = run_for(sink, 0, 0.05, out);
+        let v = sink
+            .playing
+            .as_ref()
+            .and_then(|p| p.voice.as_ref())
+            .expect("following the voice");
+        let beats = &v.events_s[..v.events_s.len() - 1];
+        let plan = &v.plan;
+        let at = |b: f32| {
+            let k = plan
+                .times
+                .iter()
+                .position(|&t| (t - b).abs() < 1e-4)
+                .expect("a beat is a keyframe");
+            (b, plan.poses[k])
+        };
+        (t, beats.iter().map(|&b| at(b)).collect())
+    }
+
+    /// When utterance 1's commands first reach `pose`, s from its start.
+    fn reached(out: &[RobotCommand], pose: &JointPose) -> Option<f64> {
+        let started = out
+            .iter()
+            .find(|m| m.kind == RobotEventKind::UtteranceStarted as u8)?;
+        out.iter()
+            .filter(|m| m.kind == RobotEventKind::Command as u8 && m.utterance_id == 1)
+            .find(|m| m.joints.iter().zip(pose).all(|(a, b)| (a - b).abs() < 1e-4))
+            .map(|m| secs(m.send_ns - started.send_ns))
+    }
+
+    #[test]
+    fn the_beats_follow_a_voice_thirty_percent_slower_than_the_estimate() {
+        let dir = tempfile::tempdir().unwrap();
+        let (delay_s, rate) = (SLOWER.delay_s, SLOWER.rate);
+        let (mut sink, rhythm, estimate_s, said) = voiced_sink(dir.path(), SLOWER, VOICED_TEXT);
+        let mut out = Vec::new();
+        let (t, beats) = started_beats(&mut sink, &mut out);
+        assert!(beats.len() >= 4, "{} beats", beats.len());
+        let following = sink
+            .playing
+            .as_ref()
+            .and_then(|p| p.voice.as_deref())
+            .unwrap();
+        let (bookmarks, plan) = (following.clock.bookmarks(), following.plan.clone());
+        assert_eq!(bookmarks, rhythm.words.len(), "a bookmark before each word");
+        let text = said.borrow()[0].clone();
+        assert_eq!(text.matches("\\mrk=").count(), bookmarks, "{text}");
+        run_for(&mut sink, t, f64::from(estimate_s) * rate + 3.0, &mut out);
+        assert_eq!(dones(&out), vec![1]);
+        // Every keyframe of the plan is played once, in order: a re-anchor never goes
+        // back over motion made nor skips any (it may drop one due within 20 ms).
+        let played: Vec<&JointPose> = out
+            .iter()
+            .filter(|m| m.kind == RobotEventKind::Command as u8 && m.utterance_id == 1)
+            .map(|m| &m.joints)
+            .collect();
+        let mut next = 0;
+        let mut skipped = 0;
+        for pose in &plan.poses {
+            match played[next..].iter().position(|p| *p == pose) {
+                Some(k) => {
+                    skipped += k;
+                    next += k + 1;
+                }
+                None => skipped += 1,
+            }
+        }
+        assert!(
+            skipped <= 2,
+            "{skipped} of {} planned keyframes not played",
+            plan.poses.len()
+        );
+        let mut far_from_the_estimate = 0;
+        for (b, pose) in &beats {
+            let voice = delay_s + rate * f64::from(*b);
+            let at = reached(&out, pose).expect("the beat's pose is reached");
+            eprintln!("beat planned {b:.2} s, voice says {voice:.2} s, robot there at {at:.2} s");
+            assert!(
+                (at - voice).abs() <= 0.3,
+                "beat at {at:.2} s, its syllable at {voice:.2} s"
+            );
+            if (f64::from(*b) - voice).abs() > 0.3 {
+                far_from_the_estimate += 1;
+            }
+        }
+        assert!(
+            far_from_the_estimate >= 2,
+            "the voice drifts from the estimate"
+        );
+        // At rest with the voice, not with the estimate.
+        let rest_at = out
+            .iter()
+            .rfind(|m| m.kind == RobotEventKind::Command as u8 && m.joints != REST_POSE)
+            .map(|m| secs(m.send_ns))
+            .unwrap();
+        let voice_end = delay_s + rate * f64::from(estimate_s);
+        assert!(rest_at > f64::from(estimate_s) + 0.5, "{rest_at:.2} s");
+        assert!(
+            rest_at <= voice_end + 0.3,
+            "{rest_at:.2} s, voice ends at {voice_end:.2} s"
+        );
+        for m in &out {
+            for j in PepperJoint::ALL {
+                let (v, l) = (m.joints[j.index()], j.limit());
+                assert!(v.is_finite() && v >= l.lower && v <= l.upper, "{j:?} = {v}");
+            }
+        }
+        // The voice's pace is kept for the next utterance.
+        assert!((sink.voice_rate - rate).abs() < 0.1, "{}", sink.voice_rate);
+    }
+
+    #[test]
+    fn a_voice_that_sends_no_bookmark_leaves_the_gestures_on_the_plan() {
+        let dir = tempfile::tempdir().unwrap();
+        let mute = Voice {
+            rate: 1.0,
+            delay_s: 0.0,
+            reports: false,
+            ..SLOWER
+        };
+        let (mut sink, _, estimate_s, _) = voiced_sink(dir.path(), mute, VOICED_TEXT);
+        let mut out = Vec::new();
+        let (t, beats) = started_beats(&mut sink, &mut out);
+        let t = run_for(&mut sink, t, 3.0, &mut out);
+        assert!(
+            sink.playing.as_ref().is_some_and(|p| p.voice.is_none()),
+            "given up waiting for bookmarks"
+        );
+        assert!(sink.bookmarks_missing_logged);
+        run_for(&mut sink, t, f64::from(estimate_s) + 3.0, &mut out);
+        assert_eq!(dones(&out), vec![1]);
+        for (b, pose) in &beats {
+            let at = reached(&out, pose).expect("the beat's pose is reached");
+            assert!(
+                (at - f64::from(*b)).abs() < 0.03,
+                "on the plan: {at:.2} s for {b:.2} s"
+            );
+        }
+        assert_eq!(sink.voice_rate, 1.0, "nothing measured");
+    }
+
+    #[test]
+    fn robots_that_cannot_report_bookmarks_get_the_text_as_written() {
+        let dir = tempfile::tempdir().unwrap();
+        let deaf = Voice {
+            hears: false,
+            ..SLOWER
+        };
+        let (mut sink, _, _, said) = voiced_sink(dir.path(), deaf, VOICED_TEXT);
+        run_for(&mut sink, 0, 0.05, &mut Vec::new());
+        assert!(sink.playing.as_ref().is_some_and(|p| p.voice.is_none()));
+        assert_eq!(said.borrow().as_slice(), [VOICED_TEXT]);
+        let (mut sink, _, _, said) = voiced_sink(dir.path(), SLOWER, VOICED_TEXT);
+        run_for(&mut sink, 0, 0.05, &mut Vec::new());
+        let marked = said.borrow()[0].clone();
+        let tagged = crate::rhythm::TaggedText::parse(&marked).unwrap();
+        assert_eq!(
+            tagged.plain(),
+            TaggedText::parse(VOICED_TEXT).unwrap().plain()
+        );
+        assert!(
+            marked.starts_with("\\mrk=1\\Today \\mrk=2\\we "),
+            "{marked}"
+        );
+    }
+
+    #[test]
+    fn a_word_espeak_ng_cannot_say_is_spoken_around() {
+        // espeak-ng says nothing for "⿕⿕"; the robot still gets
+        // the whole text, the words said get their bookmarks, and the utterance plays out.
+        let dir = tempfile::tempdir().unwrap();
+        let text = "Say ⿕⿕ now, Pepper, and wave to everybody here.";
+        let (mut sink, rhythm, estimate_s, said) = voiced_sink(dir.path(), SLOWER, text);
+        assert!(rhythm.words.len() >= 7, "{:?}", rhythm.words);
+        let mut out = Vec::new();
+        run_for(
+            &mut sink,
+            0,
+            f64::from(estimate_s) * SLOWER.rate + 3.0,
+            &mut out,
+        );
+        assert_eq!(dones(&out), vec![1]);
+        let marked = said.borrow()[0].clone();
+        assert_eq!(
+            marked.matches("\\mrk=").count(),
+            rhythm.words.len(),
+            "{marked}"
+        );
+        assert!(marked.contains("⿕⿕"), "{marked}");
+        assert_eq!(
+            TaggedText::parse(&marked).unwrap().plain(),
+            TaggedText::parse(text).unwrap().plain()
+        );
+        assert_eq!(out.last().unwrap().joints, REST_POSE);
     }
 }

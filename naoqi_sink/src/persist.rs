@@ -84,6 +84,25 @@ pub struct SpeechBeats {
     pub onsets_s: Vec<f32>,
     /// The voice's pauses, (start, end) s.
     pub pauses_s: Vec<(f32, f32)>,
+    /// Each word's start: (byte in the text, s), where a bookmark goes and when the
+    /// voice should reach it (absent in older files: no bookmarks).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub words: Vec<(usize, f32)>,
+}
+
+impl SpeechBeats {
+    /// The same speech said `factor` times as slowly (a voice's measured rate).
+    pub fn scaled(&self, factor: f32) -> SpeechBeats {
+        SpeechBeats {
+            onsets_s: self.onsets_s.iter().map(|t| t * factor).collect(),
+            pauses_s: self
+                .pauses_s
+                .iter()
+                .map(|(a, b)| (a * factor, b * factor))
+                .collect(),
+            words: self.words.iter().map(|&(b, t)| (b, t * factor)).collect(),
+        }
+    }
 }
 
 impl From<&crate::rhythm::SpeechRhythm> for SpeechBeats {
@@ -91,6 +110,11 @@ impl From<&crate::rhythm::SpeechRhythm> for SpeechBeats {
         SpeechBeats {
             onsets_s: r.beat_candidates(),
             pauses_s: r.pauses.iter().map(|p| (p.start_s, p.end_s)).collect(),
+            words: r
+                .words
+                .iter()
+                .map(|w| (w.byte_range.start, w.start_s))
+                .collect(),
         }
     }
 }

@@ -58,6 +58,14 @@ impl SimulatedSpeech {
     }
 }
 
+/// A bookmark (`\mrk=N\`) the robot's voice reached, and when the sink heard of it
+/// (its clock, to within a 20 ms cycle).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct VoiceMark {
+    pub number: u32,
+    pub at_ns: u64,
+}
+
 /// What went wrong talking to a robot.
 #[derive(Debug, thiserror::Error)]
 pub enum RobotError {
@@ -95,6 +103,18 @@ pub trait Robot {
     /// long it takes: a robot that speaks for real ignores it, one that cannot (sim, log,
     /// dry run) takes it as the speech's length ([`SimulatedSpeech`]).
     fn start_speech(&mut self, text: &str, expected_s: f32) -> Result<(), RobotError>;
+    /// Whether the robot's voice reports reaching the bookmarks in its text (NAOqi's
+    /// `ALTextToSpeech/CurrentBookMark`): the sink then puts them before the words and
+    /// keeps the gestures in step with them ([`crate::voice`]). Robots that cannot speak
+    /// have no voice to follow.
+    fn hears_bookmarks(&self) -> bool {
+        false
+    }
+    /// Moves the bookmarks the voice reached since the last call into `marks` (a buffer
+    /// the sink keeps, so the 20 ms cycle allocates nothing).
+    fn voice_marks(&mut self, marks: &mut Vec<VoiceMark>) {
+        let _ = marks;
+    }
     /// Whether the speech last started (or resumed) has ended.
     fn speech_done(&mut self) -> Result<bool, RobotError>;
     /// Takes on a speech an earlier sink started and could not see to its end (it was

@@ -134,7 +134,15 @@ fn the_first_certificate_is_recorded_and_a_changed_one_gets_no_password() {
         std::fs::read_to_string(home.known_robots()).unwrap(),
         recorded
     );
-    let calls_before = fake.calls().len();
+    // What the robot was asked (not its own record of a dropped connection's signal
+    // links coming undone, which may land later).
+    let asked = || {
+        fake.calls()
+            .iter()
+            .filter(|c| c["method"] != "subscriberSignal")
+            .count()
+    };
+    let calls_before = asked();
 
     // Another machine answers at that address with another certificate.
     robot_peer.present(RobotCertificate::Second);
@@ -154,11 +162,7 @@ fn the_first_certificate_is_recorded_and_a_changed_one_gets_no_password() {
     }
     // Refusing records nothing, and the robot behind got no call.
     assert_eq!(std::fs::read_to_string(&known).unwrap(), recorded);
-    assert_eq!(
-        fake.calls().len(),
-        calls_before,
-        "nothing relayed to the robot"
-    );
+    assert_eq!(asked(), calls_before, "nothing relayed to the robot");
 }
 
 #[test]

@@ -10,7 +10,7 @@ client must find them through metaObject and encode its arguments as the real ro
 expects.
 
     fake_naoqi.py --url tcp://127.0.0.1:0 --record calls.jsonl --ready ready.txt
-                  [--say-seconds S | --say-wpm W] [--voice-slowdown F]
+                  [--say-seconds S | --say-wpm W] [--voice-slowdown F] [--no-bookmarks]
                   [--stop-short JOINT=LIMIT ...]
 
 Writes the endpoint it listens on to the `--ready` file once the services are registered.
@@ -34,7 +34,8 @@ raise it. While `say` speaks, its voice raises `ALTextToSpeech/TextStarted` (1) 
 word's character index in the text as sent) at each word. The voice's timing: the
 utterance lasts its duration (`--say-seconds`, `--say-wpm` over the words spoken, else
 20 s) times `--voice-slowdown` (1.3: 30 % slower), and reaches a point of the text in
-proportion to the characters spoken before it (tags and spaces not counted). Every
+proportion to the characters spoken before it (tags and spaces not counted).
+`--no-bookmarks` plays a voice that reads bookmarks but never reports them. Every
 event of a key that `subscriber` was asked for is recorded as a line `{"service": "ALMemory", "method": "event", "args": [key,
 value], "t": ..., "offset": seconds after say began (planned), "subscribed": bool}`; a
 subscriber's signal gaining or losing its last remote subscriber (`registerEvent`,
@@ -285,7 +286,9 @@ def voice_timeline(text, duration):
         at += 1
     total = max(count, 1)
     events = [(0.0, "ALTextToSpeech/TextStarted", 1)]
-    events += [(duration * c / total, "ALTextToSpeech/CurrentBookMark", n) for c, n in marks]
+    if not ARGS.no_bookmarks:
+        events += [(duration * c / total, "ALTextToSpeech/CurrentBookMark", n)
+                   for c, n in marks]
     events += [(duration * c / total, "ALTextToSpeech/PositionOfCurrentWord", i)
                for c, i in words]
     # Stable: at one instant a bookmark comes before the word it stands in front of.
@@ -454,6 +457,8 @@ def main():
                         help="say lasts as long as a voice of this many words a minute")
     parser.add_argument("--voice-slowdown", type=float, default=1.0, metavar="F",
                         help="the voice takes F times its duration (1.3: 30 %% slower)")
+    parser.add_argument("--no-bookmarks", action="store_true",
+                        help="the voice never raises ALTextToSpeech/CurrentBookMark")
     parser.add_argument("--stop-short", action="append", default=[], metavar="JOINT=LIMIT",
                         help="the joint stops at LIMIT whatever it is sent, as a reflex")
     ARGS = parser.parse_args()

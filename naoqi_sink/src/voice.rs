@@ -1,0 +1,448 @@
+//! Following the robot's own voice: bookmarks before the words, and the clock they give.
+//!
+//! The sink plans an utterance on espeak-ng's timing of its words ([`crate::rhythm`]),
+//! but the robot speaks with its own voice, at its own rate, with its own pauses. So the
+//! text the robot is sent carries a NAOqi bookmark (`\mrk=N\`) before each word
+//! ([`insert_bookmarks`]); the voice raises `ALTextToSpeech/CurrentBookMark` N as it
+//! reaches it, and each bookmark heard says where on the plan's clock the voice is
+//! ([`VoiceClock`]). The clock maps the plan's seconds to the voice's: anchored at the
+//! last bookmark heard, at the rate fitted over all the bookmarks heard, drawn toward the
+//! plan's own rate while they span little of it ([`PRIOR_SPAN_S`]). One bookmark alone
+//! gives the voice's start delay, not its rate; and a voice's words fall a little apart
+//! from espeak-ng's even at the same rate, which a fit over two or three of them would
+//! take for a change of rate.
+//!
+//! The sink re-anchors the rest of the utterance when the voice has drifted: when the
+//! next beat (or the gestures' end) would come more than [`REANCHOR_S`] away from where
+//! the voice now puts it ([`reanchor_on`]), the plan's remaining keyframes are re-timed
+//! ([`retime`]) and sent as a new trajectory from where the robot is: from the robot's
+//! place on the plan to the voice's clock by that event ([`VoiceMap::joining`]), on the
+//! voice's clock after it. Re-timing, not re-planning, and from where the robot is on the
+//! plan, not where the voice is: the gesture in progress goes on, only faster or slower,
+//! never back over a stretch already made nor skipping one, so a correction never shows
+//! as a jump. The threshold keeps corrections small
+//! and rare (a voice at a steady rate other than the plan's is corrected once, when its
+//! rate is first known), well inside the 0.3 s a beat may be off its syllable.
+//!
+//! Everything here is pure: times in, times out.
+
+use crate::robot::Trajectory;
+
+/// A drift of the next beat beyond this re-anchors the rest of the utterance, s.
+pub const REANCHOR_S: f64 = 0.08;
+/// How much the plan's own rate counts in the voice's, as seconds of bookmarks: the
+/// fitted rate weighs `span / (span + PRIOR_SPAN_S)` after bookmarks spanning `span` s
+/// of the plan. (Rate changes inside the text, `\rspd\`, are in the plan already.)
+pub const PRIOR_SPAN_S: f64 = 1.0;
+/// Shortest span of the plan a rate is fitted over, s: two bookmarks closer than this
+/// say more about the words' own lengths than about the voice's rate.
+pub const MIN_RATE_SPAN_S: f64 = 0.3;
+/// The voice's rate against the plan is taken to lie in this range (NAOqi's speed
+/// setting goes from 50 % to 400 %; beyond 2x either way the plan is not worth keeping
+/// in step with, and a wild fit is a bookmark lost, not a voice).
+pub const RATE_RANGE: (f64, f64) = (0.5, 2.0);
+/// A keyframe re-timed to come sooner than this is dropped: the robot is there already.
+pub const MIN_LEAD_S: f64 = 0.02;
+
+/// The text for the robot, with a bookmark before each word, and when the plan says the
+/// voice reaches each bookmark.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bookmarked {
+    pub text: String,
+    /// The first bookmark's number; the k-th (from 0) is `first + k`.
+    pub first: u32,
+    /// Plan seconds (from the speech's start) of each bookmark, in order.
+    pub plan_s: Vec<f32>,
+}
+
+/// Puts `\mrk=N\` before each word of `text`; `words` are (byte where the word starts,
+/// plan seconds of its start), in order. Numbers start after the highest bookmark the
+/// text already has, so that a caller's own bookmarks are never taken for the sink's.
+/// A word whose byte is not at a character boundary, past the text, or not after the
+/// previous word is left without a bookmark.
+pub fn insert_bookmarks(text: &str, words: &[(usize, f32)]) -> Bookmarked {
+    let first = highest_bookmark(text).map_or(1, |n| n.saturating_add(1));
+    let mut out = String::with_capacity(text.len() + words.len() * 9);
+    let mut plan_s = Vec::with_capacity(words.len());
+    let mut copied = 0;
+    for &(byte, start_s) in words {
+        // Each bookmark at its own place, after the one before.
+        let after_last = if plan_s.is_empty() {
+            byte >= copied
+        } else {
+            byte > copied
+        };
+        let usable = after_last
+            && byte < text.len()
+            && text.is_char_boundary(byte)
+            && start_s.is_finite()
+            && plan_s.last().is_none_or(|&last| start_s >= last);
+        let number = first.checked_add(plan_s.len() as u32);
+        let (true, Some(number)) = (usable, number) else {
+            continue;
+        };
+        out.push_str(&text[copied..byte]);
+        out.push_str(&format!("\\mrk={number}\\"));
+        copied = byte;
+        plan_s.push(start_s);
+    }
+    out.push_str(&text[copied..]);
+    Bookmarked {
+        text: out,
+        first,
+        plan_s,
+    }
+}
+
+/// The highest `\mrk=N\` in `text`, if any (malformed tags are not bookmarks).
+fn highest_bookmark(text: &str) -> Option<u32> {
+    crate::rhythm::parse_tts_tags(text)
+        .ok()?
+        .iter()
+        .filter_map(|t| match t {
+            crate::rhythm::TtsToken::Mark { id } => Some(*id),
+            _ => None,
+        })
+        .max()
+}
+
+/// Plan seconds to voice seconds, piecewise linear: from `anchor` to `knee` along the
+/// line between them, then on from `knee` at `rate` (voice seconds per plan second; 1.3:
+/// the voice is 30 % slower than planned). The voice's clock is a line through the last
+/// bookmark heard (anchor and knee one point); a re-anchored trajectory joins the robot
+/// where it is to that line by the next beat ([`VoiceMap::joining`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VoiceMap {
+    /// (plan s, voice s).
+    pub anchor: (f64, f64),
+    pub knee: (f64, f64),
+    pub rate: f64,
+}
+
+impl VoiceMap {
+    /// The plan as it is: the voice where the plan says.
+    pub const PLAN: VoiceMap = VoiceMap::line(0.0, 0.0, 1.0);
+
+    /// The line through (`plan_s`, `voice_s`) at `rate`.
+    pub const fn line(plan_s: f64, voice_s: f64, rate: f64) -> VoiceMap {
+        VoiceMap {
+            anchor: (plan_s, voice_s),
+            knee: (plan_s, voice_s),
+            rate,
+        }
+    }
+
+    /// A map that starts where the robot is, `from_plan_s` on the plan at `voice_now_s`,
+    /// and reaches `event_plan_s` where `target` puts it (so the robot never goes back
+    /// over motion it has made, nor skips any), then follows `target`. The stretch to the
+    /// event stays within [`RATE_RANGE`]: an event too near to make up for is reached as
+    /// near as that allows, and the next bookmark corrects the rest.
+    pub fn joining(
+        from_plan_s: f64,
+        voice_now_s: f64,
+        event_plan_s: f64,
+        target: &VoiceMap,
+    ) -> VoiceMap {
+        let span = event_plan_s - from_plan_s;
+        let stretch = if span > 0.0 {
+            ((target.voice_s(event_plan_s) - voice_now_s) / span).clamp(RATE_RANGE.0, RATE_RANGE.1)
+        } else {
+            1.0
+        };
+        VoiceMap {
+            anchor: (from_plan_s, voice_now_s),
+            knee: (event_plan_s, voice_now_s + span.max(0.0) * stretch),
+            rate: target.rate,
+        }
+    }
+
+    pub fn voice_s(&self, plan_s: f64) -> f64 {
+        let ((p0, v0), (p1, v1)) = (self.anchor, self.knee);
+        if plan_s < p1 && p1 > p0 {
+            v0 + (plan_s - p0) * (v1 - v0) / (p1 - p0)
+        } else {
+            v1 + (plan_s - p1) * self.rate
+        }
+    }
+
+    /// Where on the plan the map is at `voice_s` (its inverse).
+    pub fn plan_s(&self, voice_s: f64) -> f64 {
+        let ((p0, v0), (p1, v1)) = (self.anchor, self.knee);
+        if voice_s < v1 && v1 > v0 && p1 > p0 {
+            p0 + (voice_s - v0) * (p1 - p0) / (v1 - v0)
+        } else {
+            p1 + (voice_s - v1) / self.rate
+        }
+    }
+}
+
+/// Where the voice is on the plan's clock, from the bookmarks it has raised.
+#[derive(Debug, Clone, PartialEq)]
+pub struct VoiceClock {
+    first: u32,
+    plan_s: Vec<f32>,
+    /// (plan s, voice s) of each bookmark heard, in order.
+    heard: Vec<(f64, f64)>,
+    map: VoiceMap,
+}
+
+impl VoiceClock {
+    pub fn new(bookmarks: &Bookmarked) -> VoiceClock {
+        VoiceClock {
+            first: bookmarks.first,
+            plan_s: bookmarks.plan_s.clone(),
+            heard: Vec::with_capacity(bookmarks.plan_s.len()),
+            map: VoiceMap::PLAN,
+        }
+    }
+
+    /// The voice reached bookmark `number` `voice_s` seconds after the speech started.
+    /// False (and nothing changes) for a number not of this utterance or not after the
+    /// last one heard (a late or repeated event), or a time before the last one's.
+    pub fn heard(&mut self, number: u32, voice_s: f64) -> bool {
+        let Some(k) = number.checked_sub(self.first).map(|k| k as usize) else {
+            return false;
+        };
+        let Some(&plan_s) = self.plan_s.get(k) else {
+            return false;
+        };
+        let plan_s = f64::from(plan_s);
+        let in_order = self
+            .heard
+            .last()
+            .is_none_or(|&(p, v)| plan_s > p && voice_s >= v);
+        if !in_order || !voice_s.is_finite() {
+            return false;
+        }
+        self.heard.push((plan_s, voice_s));
+        let rate = fitted_rate(&self.heard).map_or(1.0, |(slope, span)| {
+            (slope * span + PRIOR_SPAN_S) / (span + PRIOR_SPAN_S)
+        });
+        self.map = VoiceMap::line(plan_s, voice_s, rate);
+        true
+    }
+
+    /// The map the bookmarks heard so far give.
+    pub fn map(&self) -> VoiceMap {
+        self.map
+    }
+
+    pub fn heard_any(&self) -> bool {
+        !self.heard.is_empty()
+    }
+
+    /// Bookmarks put in the text.
+    pub fn bookmarks(&self) -> usize {
+        self.plan_s.len()
+    }
+
+    /// The plan time of the first bookmark (none: the text has none).
+    pub fn first_plan_s(&self) -> Option<f32> {
+        self.plan_s.first().copied()
+    }
+
+    /// The voice's rate over the whole utterance so far, as the bookmarks alone say
+    /// (none: they span too little of it).
+    pub fn overall_rate(&self) -> Option<f64> {
+        fitted_rate(&self.heard).map(|(slope, _)| slope)
+    }
+}
+
+/// The least-squares slope of voice against plan seconds, clamped to [`RATE_RANGE`], and
+/// the span of plan the points cover; none when that is less than [`MIN_RATE_SPAN_S`].
+fn fitted_rate(window: &[(f64, f64)]) -> Option<(f64, f64)> {
+    let span = window.last()?.0 - window.first()?.0;
+    if span < MIN_RATE_SPAN_S {
+        return None;
+    }
+    let n = window.len() as f64;
+    let (mp, mv) = window
+        .iter()
+        .fold((0.0, 0.0), |(a, b), &(p, v)| (a + p / n, b + v / n));
+    let (sxy, sxx) = window.iter().fold((0.0, 0.0), |(xy, xx), &(p, v)| {
+        (xy + (p - mp) * (v - mv), xx + (p - mp) * (p - mp))
+    });
+    (sxx > 0.0).then(|| ((sxy / sxx).clamp(RATE_RANGE.0, RATE_RANGE.1), span))
+}
+
+/// The next of `events_plan_s` (the beats, the gestures' end; sorted) the robot, at
+/// `robot_plan_s` on the plan, has still to reach, if following `sent` would put it more
+/// than [`REANCHOR_S`] away from where the voice's clock `now` does: the event to
+/// re-anchor on. None while the robot keeps in step.
+pub fn reanchor_on(
+    sent: &VoiceMap,
+    now: &VoiceMap,
+    events_plan_s: &[f32],
+    robot_plan_s: f64,
+) -> Option<f64> {
+    events_plan_s
+        .iter()
+        .map(|&e| f64::from(e))
+        .find(|&e| e > robot_plan_s)
+        .filter(|&e| (now.voice_s(e) - sent.voice_s(e)).abs() > REANCHOR_S)
+}
+
+/// The keyframes of `plan` (times in plan seconds from the speech's start) the robot, at
+/// `robot_plan_s`, has still to reach, timed from `voice_now_s` by `map`; and how many
+/// were dropped from the front. Those [`MIN_LEAD_S`] or less ahead are dropped too: the
+/// robot is there already. Times strictly increase as the plan's do, the map rising.
+pub fn retime(
+    plan: &Trajectory,
+    map: &VoiceMap,
+    robot_plan_s: f64,
+    voice_now_s: f64,
+) -> (Trajectory, usize) {
+    let mut out = Trajectory::default();
+    let mut dropped = 0;
+    for (&t, pose) in plan.times.iter().zip(&plan.poses) {
+        let lead = map.voice_s(f64::from(t)) - voice_now_s;
+        let ahead = f64::from(t) > robot_plan_s && lead >= MIN_LEAD_S;
+        if !ahead || out.times.last().is_some_and(|&l| lead as f32 <= l) {
+            if out.times.is_empty() {
+                dropped += 1;
+            }
+            continue;
+        }
+        out.times.push(lead as f32);
+        out.poses.push(*pose);
+    }
+    (out, dropped)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use gesticulate_runtime::PEPPER_JOINTS;
+
+    const TEXT: &str = "Hello there, \\rspd=80\\my friend.";
+
+    fn words() -> Vec<(usize, f32)> {
+        // "Hello" 0, "there," 6, "my" 22, "friend." 25
+        vec![(0, 0.0), (6, 0.4), (22, 0.9), (25, 1.2)]
+    }
+
+    #[test]
+    fn bookmarks_go_before_each_word_and_the_text_is_otherwise_unchanged() {
+        let b = insert_bookmarks(TEXT, &words());
+        assert_eq!(
+            b.text,
+            "\\mrk=1\\Hello \\mrk=2\\there, \\rspd=80\\\\mrk=3\\my \\mrk=4\\friend."
+        );
+        assert_eq!((b.first, b.plan_s.clone()), (1, vec![0.0, 0.4, 0.9, 1.2]));
+        // What the robot gets still parses, and says the same words.
+        let tagged = crate::rhythm::TaggedText::parse(&b.text).unwrap();
+        assert_eq!(tagged.plain(), "Hello there, my friend.");
+        let without = b.text.replace(|c: char| c.is_ascii_digit(), "");
+        assert_eq!(without.matches("\\mrk=\\").count(), 4);
+    }
+
+    #[test]
+    fn a_callers_own_bookmarks_keep_their_numbers() {
+        let b = insert_bookmarks("\\mrk=7\\Hi you", &[(7, 0.0), (10, 0.3)]);
+        assert_eq!(b.first, 8);
+        assert_eq!(b.text, "\\mrk=7\\\\mrk=8\\Hi \\mrk=9\\you");
+    }
+
+    #[test]
+    fn words_at_bad_places_get_no_bookmark() {
+        let text = "né là";
+        // Byte 2 is inside "é"; 99 is past the end; 0 again is not after the last.
+        let b = insert_bookmarks(text, &[(0, 0.0), (2, 0.1), (99, 0.2), (0, 0.3), (4, 0.4)]);
+        assert_eq!(b.text, "\\mrk=1\\né \\mrk=2\\là");
+        assert_eq!(b.plan_s, vec![0.0, 0.4]);
+        assert_eq!(insert_bookmarks("", &[(0, 0.0)]).text, "");
+    }
+
+    fn clock(plan_s: &[f32]) -> VoiceClock {
+        VoiceClock::new(&Bookmarked {
+            text: String::new(),
+            first: 1,
+            plan_s: plan_s.to_vec(),
+        })
+    }
+
+    #[test]
+    fn one_bookmark_gives_the_delay_and_more_give_the_rate() {
+        let mut c = clock(&[0.0, 0.5, 1.0, 1.5]);
+        assert_eq!(c.map(), VoiceMap::PLAN);
+        assert!(c.heard(1, 0.2));
+        assert!(
+            (c.map().voice_s(1.0) - 1.2).abs() < 1e-9,
+            "rate 1 from a delay"
+        );
+        // A voice 30 % slower than planned.
+        assert!(c.heard(2, 0.2 + 0.65));
+        assert!(c.heard(3, 0.2 + 1.3));
+        // A second of bookmarks weighs as much as the plan's own rate.
+        assert!((c.map().rate - 1.15).abs() < 1e-9, "{:?}", c.map());
+        assert!((c.map().voice_s(1.5) - (0.2 + 1.3 + 0.5 * 1.15)).abs() < 1e-9);
+        assert!((c.overall_rate().unwrap() - 1.3).abs() < 1e-9);
+        assert!(c.heard(4, 0.2 + 1.95));
+        assert!((c.map().rate - (1.3 * 1.5 + 1.0) / 2.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn late_repeated_foreign_and_wild_bookmarks_change_nothing_or_are_bounded() {
+        let mut c = clock(&[0.0, 0.5, 1.0]);
+        assert!(!c.heard(0, 0.1), "not of this utterance");
+        assert!(!c.heard(9, 0.1), "not of this utterance");
+        assert!(c.heard(2, 0.5));
+        assert!(!c.heard(1, 0.6), "before the last heard");
+        assert!(!c.heard(2, 0.6), "repeated");
+        assert!(!c.heard(3, f64::NAN));
+        // Bookmark 3 ten seconds late: the rate is bounded, not 20x.
+        assert!(c.heard(3, 10.0));
+        assert_eq!(c.overall_rate(), Some(RATE_RANGE.1));
+        assert!(c.map().rate <= RATE_RANGE.1);
+        assert_eq!(c.map().anchor, (1.0, 10.0), "anchored where the voice is");
+    }
+
+    #[test]
+    fn a_drift_past_the_threshold_at_the_next_beat_asks_for_a_reanchor() {
+        let sent = VoiceMap::PLAN;
+        let slow = VoiceMap::line(1.0, 1.0, 1.3);
+        // The robot at plan 1.0 s; next beat 0.2 s on: 0.06 s off, within the threshold.
+        assert_eq!(reanchor_on(&sent, &slow, &[0.5, 1.2, 3.0], 1.0), None);
+        // Next beat 0.5 s on: 0.15 s off.
+        assert_eq!(reanchor_on(&sent, &slow, &[0.5, 1.5, 3.0], 1.0), Some(1.5));
+        // No event left ahead: nothing to keep in step.
+        assert_eq!(reanchor_on(&sent, &slow, &[0.5], 1.0), None);
+        assert_eq!(reanchor_on(&slow, &slow, &[3.0], 1.0), None);
+    }
+
+    #[test]
+    fn a_join_starts_where_the_robot_is_and_meets_the_voice_at_the_beat() {
+        // The voice is behind: at plan 1.0 s when the robot is at 1.2 s. The robot slows
+        // down from where it is (it never goes back), and is on the voice's clock from the
+        // beat at 2.0 s on.
+        let voice = VoiceMap::line(1.0, 1.5, 1.3);
+        let join = VoiceMap::joining(1.2, 1.5, 2.0, &voice);
+        assert!((join.voice_s(1.2) - 1.5).abs() < 1e-12);
+        assert!((join.voice_s(2.0) - voice.voice_s(2.0)).abs() < 1e-12);
+        assert!((join.voice_s(3.0) - voice.voice_s(3.0)).abs() < 1e-12);
+        assert!((join.plan_s(1.5) - 1.2).abs() < 1e-12);
+        assert!((join.plan_s(join.voice_s(2.5)) - 2.5).abs() < 1e-12);
+        // A beat too near to make up for: stretched no more than twice.
+        let late = VoiceMap::line(1.0, 9.0, 1.0);
+        let join = VoiceMap::joining(1.2, 1.5, 1.4, &late);
+        assert!((join.voice_s(1.4) - (1.5 + 0.2 * RATE_RANGE.1)).abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_rest_of_the_plan_is_retimed_from_where_the_robot_is() {
+        let plan = Trajectory {
+            times: vec![0.5, 1.0, 1.5, 2.0],
+            poses: (0..4).map(|i| [i as f32; PEPPER_JOINTS]).collect(),
+        };
+        let map = VoiceMap::line(1.0, 1.2, 1.5);
+        // The robot is past plan 1.0 s: that keyframe is not played again though the
+        // voice's clock has it 0.1 s ahead.
+        let (rest, dropped) = retime(&plan, &map, 1.05, 1.1);
+        assert_eq!(dropped, 2);
+        assert_eq!(rest.poses, vec![[2.0; PEPPER_JOINTS], [3.0; PEPPER_JOINTS]]);
+        // Plan 1.5 s is voice 1.95 s, 0.85 s from now; plan 2.0 s is 0.75 s after it.
+        assert!((rest.times[0] - 0.85).abs() < 1e-6 && (rest.times[1] - 1.6).abs() < 1e-6);
+        let (none, dropped) = retime(&plan, &map, 2.0, 9.0);
+        assert!(none.poses.is_empty() && dropped == 4);
+    }
+}
