@@ -6,6 +6,13 @@
 //! alignment, [`beat_figures`]) against the onsets, against the onsets shifted in time
 //! and against their intervals permuted (the chance levels), beside its beats a second
 //! and p99 joint speed and jerk.
+//!
+//! Then the beat plan against a robot's voice that is not espeak-ng's: 30 % slower, its
+//! words where their characters fall (as the libqi stand-in's voice), reaching a bookmark
+//! before each word. `slow-plan` is the plan as it is against that voice; `slow-follow`
+//! is what the robot carries out when the sink keeps the plan in step with the voice's
+//! bookmarks ([`followed`], the sink's own following, at its 20 ms cycle). Both are scored
+//! against the stressed syllables where that voice says them.
 
 use std::path::PathBuf;
 
@@ -16,11 +23,12 @@ use gesticulate_naoqi_sink::beats::{
     MeasureSettings,
 };
 use gesticulate_naoqi_sink::config::SinkConfig;
-use gesticulate_naoqi_sink::rhythm::rhythm_from_espeak;
+use gesticulate_naoqi_sink::rhythm::{rhythm_from_espeak, SpeechRhythm};
 use gesticulate_naoqi_sink::robot::Trajectory;
 use gesticulate_naoqi_sink::safety::filter_trajectory;
 use gesticulate_naoqi_sink::slicing::{choose_units, time_slice};
 use gesticulate_naoqi_sink::timing::units_needed;
+use gesticulate_naoqi_sink::voice::{followed, insert_bookmarks, Following};
 use gesticulate_runtime::config::load_section;
 use gesticulate_runtime::pepper::REST_POSE;
 
@@ -33,6 +41,12 @@ const MORE_SENTENCES: [&str; 3] = [
 ];
 /// Shifted and permuted copies of the speech averaged for the chance levels.
 const CHANCE_DRAWS: usize = 16;
+/// The other voice's length against espeak-ng's: 30 % slower.
+const SLOW_VOICE: f64 = 1.3;
+/// The sink's cycle, s: when it takes the bookmarks.
+const CYCLE_S: f64 = 0.02;
+/// The plans measured, in the table's order.
+const PLANS: [&str; 4] = ["beats", "slicer", "slow-plan", "slow-follow"];
 
 #[derive(clap::Args, Debug)]
 pub struct EvalSpeechArgs {
@@ -57,7 +71,7 @@ pub struct EvalSpeechArgs {
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct Row {
     pub sentence: usize,
-    /// `beats` or `slicer`.
+    /// One of [`PLANS`].
     pub plan: &'static str,
     pub speech_s: f32,
     pub stressed_onsets: usize,
@@ -67,6 +81,10 @@ pub struct Row {
     pub beats_per_s: f32,
     pub p99_speed: f32,
     pub p99_jerk: f32,
+    /// Against the other voice: each planned beat's offset from its syllable there, s
+    /// (positive: late).
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub beat_offsets_s: Vec<f32>,
 }
 
 /// The score of `trajectory`'s kinematic beats against `onsets` shifted at random and
@@ -91,7 +109,76 @@ fn chance_scores(
     (shifted / n, permuted / n)
 }
 
-/// Measures every sentence's two plans.
+/// A voice `factor` times as long as `rhythm` whose words start where their characters
+/// fall in `text` (each stressed onset as far into its word as espeak-ng has it).
+struct OtherVoice {
+    /// When it reaches each word, s.
+    words_s: Vec<f64>,
+    /// (espeak-ng's time, this voice's) of each stressed onset of a content word, sorted.
+    onsets: Vec<(f32, f32)>,
+    length_s: f32,
+}
+
+fn character_voice(text: &str, rhythm: &SpeechRhythm, factor: f64) -> OtherVoice {
+    let length_s = f64::from(rhythm.duration_s) * factor;
+    let chars = |w: &gesticulate_naoqi_sink::rhythm::Word| {
+        text.get(w.byte_range.clone())
+            .map_or(0, |t| t.chars().count())
+    };
+    let total = rhythm.words.iter().map(chars).sum::<usize>().max(1) as f64;
+    let mut before = 0;
+    let starts: Vec<f64> = rhythm
+        .words
+        .iter()
+        .map(|w| {
+            let at = length_s * before as f64 / total;
+            before += chars(w);
+            at
+        })
+        .collect();
+    let mut onsets = Vec::new();
+    for (k, w) in rhythm.words.iter().enumerate().filter(|(_, w)| w.content) {
+        let (plan_end, voice_end) = rhythm
+            .words
+            .get(k + 1)
+            .map_or((f64::from(rhythm.duration_s), length_s), |n| {
+                (f64::from(n.start_s), starts[k + 1])
+            });
+        let span = (plan_end - f64::from(w.start_s)).max(1e-3);
+        for &o in &w.stressed_onsets_s {
+            let into = (f64::from(o) - f64::from(w.start_s)) / span;
+            onsets.push((o, (starts[k] + into * (voice_end - starts[k])) as f32));
+        }
+    }
+    onsets.sort_by(|a, b| a.0.total_cmp(&b.0));
+    OtherVoice {
+        words_s: starts,
+        onsets,
+        length_s: length_s as f32,
+    }
+}
+
+/// How far each beat of `planned` (its keyframes at `beats`, s) is, in `played`, from
+/// where `voice` says its syllable is: when `played` first reaches the beat's pose, less
+/// the voice's time of the onset, s. A beat whose pose is never reached is left out.
+fn beat_offsets(
+    planned: &Trajectory,
+    beats: &[f32],
+    played: &Trajectory,
+    voice: &OtherVoice,
+) -> Vec<f32> {
+    beats
+        .iter()
+        .filter_map(|&b| {
+            let k = planned.times.iter().position(|&t| (t - b).abs() < 1e-4)?;
+            let reached = played.poses.iter().position(|p| *p == planned.poses[k])?;
+            let (_, said) = voice.onsets.iter().find(|(o, _)| (o - b).abs() < 1e-4)?;
+            Some(played.times[reached] - said)
+        })
+        .collect()
+}
+
+/// Measures every sentence's plans ([`PLANS`]).
 pub fn rows(args: &EvalSpeechArgs, sink: &SinkConfig) -> anyhow::Result<Vec<Row>> {
     use anyhow::Context;
     let model = args.model.clone().unwrap_or_else(default_model_path);
@@ -128,19 +215,78 @@ pub fn rows(args: &EvalSpeechArgs, sink: &SinkConfig) -> anyhow::Result<Vec<Row>
             duration_s,
             &slice,
             &sink.beat,
-        )
-        .sliced;
+        );
+        let beat_times = beat_plan.beats.clone();
+        let gesture_poses = beat_plan.sliced.gesture_poses;
         let in_a_row = time_slice(
             &REST_POSE,
             &choose_units(&candidates, slots as usize, &REST_POSE),
             &slice,
         );
-        for (plan, sliced) in [("beats", beat_plan), ("slicer", in_a_row)] {
-            let played =
-                filter_trajectory(&REST_POSE, &sliced.trajectory, sink.speed_cap).trajectory;
-            let figures = beat_figures(&REST_POSE, &played, &onsets, &measure);
+        let filtered = |t: &Trajectory| filter_trajectory(&REST_POSE, t, sink.speed_cap).trajectory;
+        let on_the_beats = filtered(&beat_plan.sliced.trajectory);
+        // The same plan against the other voice, as it is and kept in step with it.
+        let bookmarks = insert_bookmarks(
+            text,
+            &rhythm
+                .words
+                .iter()
+                .map(|w| (w.byte_range.start, w.start_s))
+                .collect::<Vec<_>>(),
+        );
+        let slow = character_voice(text, &rhythm, SLOW_VOICE);
+        let slow_onsets: Vec<f32> = slow.onsets.iter().map(|o| o.1).collect();
+        let mut following = Following::new(
+            &bookmarks,
+            on_the_beats.clone(),
+            &beat_times,
+            gesture_poses,
+            duration_s,
+        );
+        let kept_in_step = followed(
+            &mut following,
+            &bookmarks,
+            &REST_POSE,
+            &slow.words_s,
+            CYCLE_S,
+            sink.speed_cap,
+        );
+        let offsets = |played: &Trajectory| beat_offsets(&on_the_beats, &beat_times, played, &slow);
+        let (on_plan, kept) = (offsets(&on_the_beats), offsets(&kept_in_step));
+        let measured = [
+            (
+                "beats",
+                on_the_beats.clone(),
+                &onsets,
+                duration_s,
+                Vec::new(),
+            ),
+            (
+                "slicer",
+                filtered(&in_a_row.trajectory),
+                &onsets,
+                duration_s,
+                Vec::new(),
+            ),
+            (
+                "slow-plan",
+                on_the_beats,
+                &slow_onsets,
+                slow.length_s,
+                on_plan,
+            ),
+            (
+                "slow-follow",
+                kept_in_step,
+                &slow_onsets,
+                slow.length_s,
+                kept,
+            ),
+        ];
+        for (plan, played, onsets, duration_s, beat_offsets_s) in measured {
+            let figures = beat_figures(&REST_POSE, &played, onsets, &measure);
             let (score_shifted, score_permuted) =
-                chance_scores(&played, &onsets, duration_s, &measure, &mut draws);
+                chance_scores(&played, onsets, duration_s, &measure, &mut draws);
             out.push(Row {
                 sentence: i + 1,
                 plan,
@@ -152,6 +298,7 @@ pub fn rows(args: &EvalSpeechArgs, sink: &SinkConfig) -> anyhow::Result<Vec<Row>
                 beats_per_s: figures.beats_per_s,
                 p99_speed: figures.p99_speed,
                 p99_jerk: figures.p99_jerk,
+                beat_offsets_s,
             });
         }
     }
@@ -161,11 +308,11 @@ pub fn rows(args: &EvalSpeechArgs, sink: &SinkConfig) -> anyhow::Result<Vec<Row>
 /// The rows as the table printed, with a mean row per plan.
 pub fn table(rows: &[Row]) -> String {
     let mut s = String::from(
-        "sentence  plan    speech_s  onsets  score  shifted  permuted  beats/s  p99_speed  p99_jerk\n",
+        "sentence  plan         speech_s  onsets  score  shifted  permuted  beats/s  p99_speed  p99_jerk\n",
     );
     let line = |s: &mut String, name: &str, r: &Row| {
         s.push_str(&format!(
-            "{name:<8}  {:<6}  {:>8.2}  {:>6}  {:>5.2}  {:>7.2}  {:>8.2}  {:>7.2}  {:>9.2}  {:>8.0}\n",
+            "{name:<8}  {:<11}  {:>8.2}  {:>6}  {:>5.2}  {:>7.2}  {:>8.2}  {:>7.2}  {:>9.2}  {:>8.0}\n",
             r.plan,
             r.speech_s,
             r.stressed_onsets,
@@ -180,7 +327,7 @@ pub fn table(rows: &[Row]) -> String {
     for r in rows {
         line(&mut s, &r.sentence.to_string(), r);
     }
-    for plan in ["beats", "slicer"] {
+    for plan in PLANS {
         let mine: Vec<&Row> = rows.iter().filter(|r| r.plan == plan).collect();
         if mine.is_empty() {
             continue;
@@ -198,8 +345,27 @@ pub fn table(rows: &[Row]) -> String {
             beats_per_s: mean(|r| r.beats_per_s),
             p99_speed: mean(|r| r.p99_speed),
             p99_jerk: mean(|r| r.p99_jerk),
+            beat_offsets_s: Vec::new(),
         };
         line(&mut s, "mean", &r);
+    }
+    for plan in ["slow-plan", "slow-follow"] {
+        let mut offsets: Vec<f32> = rows
+            .iter()
+            .filter(|r| r.plan == plan)
+            .flat_map(|r| r.beat_offsets_s.iter().map(|o| o.abs()))
+            .collect();
+        if offsets.is_empty() {
+            continue;
+        }
+        offsets.sort_by(f32::total_cmp);
+        let within = offsets.iter().filter(|&&o| o <= 0.3).count();
+        s.push_str(&format!(
+            "{plan}: {} planned beats off their syllables as the slower voice says them by {:.2} s (median), {:.2} s at worst; {within} within 0.3 s\n",
+            offsets.len(),
+            offsets[offsets.len() / 2],
+            offsets[offsets.len() - 1],
+        ));
     }
     s
 }

@@ -38,10 +38,10 @@ fn one_sentence_gives_a_row_for_each_plan_and_its_json() {
     );
     let rows: Vec<&str> = stdout.lines().collect();
     assert!(rows[0].starts_with("sentence  plan"), "{stdout}");
-    for plan in ["beats", "slicer"] {
+    for plan in ["beats", "slicer", "slow-plan", "slow-follow"] {
         let row = rows
             .iter()
-            .find(|r| r.starts_with('1') && r.contains(plan))
+            .find(|r| r.starts_with('1') && r.split_whitespace().nth(1) == Some(plan))
             .unwrap_or_else(|| panic!("no {plan} row: {stdout}"));
         let values: Vec<f32> = row
             .split_whitespace()
@@ -54,5 +54,5 @@ fn one_sentence_gives_a_row_for_each_plan_and_its_json() {
     }
     let parsed: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    assert_eq!(parsed.as_array().map(Vec::len), Some(2), "{parsed}");
+    assert_eq!(parsed.as_array().map(Vec::len), Some(4), "{parsed}");
 }

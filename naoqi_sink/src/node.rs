@@ -61,11 +61,11 @@ use crate::persist::{
     boot_id, remaining_plan, SavedQueued, SavedTrajectory, SavedUtterance, SpeechBeats, StateFile,
 };
 use crate::rhythm::TaggedText;
-use crate::robot::{Robot, RobotError, Trajectory, VoiceMark};
+use crate::robot::{Robot, RobotError, VoiceMark};
 use crate::safety::{filter_step, filter_trajectory, safe_pose, Filtered, JointPose};
 use crate::slicing::{choose_units, rest_trajectory, time_slice, SliceSettings};
 use crate::timing::{unit_requests, units_needed};
-use crate::voice::{insert_bookmarks, reanchor_on, retime, VoiceClock, VoiceMap, RATE_RANGE};
+use crate::voice::{insert_bookmarks, Following, RATE_RANGE};
 
 /// Longest step a streamed command is sized for, seconds: after a gap in the poses the
 /// first command moves no more than this much motion's worth.
@@ -153,20 +153,9 @@ struct Playing {
 /// A beat plan kept in step with the robot's voice by its bookmarks ([`crate::voice`]).
 #[derive(Debug, Clone)]
 struct VoiceFollow {
-    clock: VoiceClock,
-    /// The map the trajectory on the robot follows now.
-    sent: VoiceMap,
-    /// The utterance's whole filtered plan, its times from the speech's start.
-    plan: Trajectory,
+    following: Following,
     /// Where the trajectory on the robot started from.
     from: JointPose,
-    /// The plan's beats and the end of its gestures (plan s, sorted): what must stay in
-    /// step with the voice.
-    events_s: Vec<f32>,
-    /// The plan's poses before the fade into rest.
-    gesture_poses: usize,
-    /// The speech's planned length, s.
-    speech_s: f32,
     /// The voice's rate the plan was scaled by ([`Sink::voice_rate`]).
     plan_rate: f64,
     speech_started_ns: u64,
@@ -1099,25 +1088,17 @@ impl Sink {
             voice_rate: None,
         });
         let voice = bookmarked.map(|b| {
-            let mut events_s = planned.beats;
-            if let Some(&fade_s) = planned
-                .gesture_poses
-                .checked_sub(1)
-                .and_then(|i| filtered.trajectory.times.get(i))
-            {
-                events_s.push(fade_s);
-            }
-            events_s.sort_by(f32::total_cmp);
             let first_s = f64::from(b.plan_s.first().copied().unwrap_or(0.0));
             let wait_s = first_s * RATE_RANGE.1 + FIRST_BOOKMARK_WAIT_S;
             Box::new(VoiceFollow {
-                clock: VoiceClock::new(&b),
-                sent: VoiceMap::PLAN,
-                plan: filtered.trajectory.clone(),
+                following: Following::new(
+                    &b,
+                    filtered.trajectory.clone(),
+                    &planned.beats,
+                    planned.gesture_poses,
+                    speech_s,
+                ),
                 from: here,
-                events_s,
-                gesture_poses: planned.gesture_poses,
-                speech_s,
                 plan_rate,
                 speech_started_ns: now_ns,
                 first_deadline_ns: now_ns + (wait_s * 1e9) as u64,
@@ -1162,23 +1143,20 @@ impl Sink {
         let Some(v) = p.voice.as_deref_mut() else {
             return Ok(false);
         };
-        let mut heard = false;
-        for mark in &self.marks {
-            let voice_s = secs(mark.at_ns.saturating_sub(v.speech_started_ns));
-            heard |= v.clock.heard(mark.number, voice_s);
+        let started_ns = v.speech_started_ns;
+        let heard = self
+            .marks
+            .iter()
+            .map(|m| (m.number, secs(m.at_ns.saturating_sub(started_ns))));
+        let voice_now_s = secs(now_ns.saturating_sub(started_ns));
+        let retimed = v.following.hear(heard, voice_now_s);
+        let clock = &v.following.clock;
+        if let Some(s) = self.speaking.as_mut().filter(|s| s.id == p.id) {
+            s.voice_rate = clock.overall_rate().map(|r| r * v.plan_rate);
         }
-        if heard {
-            if let Some(s) = self.speaking.as_mut().filter(|s| s.id == p.id) {
-                s.voice_rate = v.clock.overall_rate().map(|r| r * v.plan_rate);
-            }
-        }
-        if !heard && v.clock.heard_any() {
-            // The voice's clock changes only with a bookmark: nothing new to follow.
-            return Ok(false);
-        }
-        if !v.clock.heard_any() {
+        if !clock.heard_any() {
             if now_ns >= v.first_deadline_ns {
-                let waited_s = secs(now_ns - v.speech_started_ns);
+                let waited_s = secs(now_ns - started_ns);
                 if std::mem::replace(&mut self.bookmarks_missing_logged, true) {
                     tracing::debug!(id = p.id, "no bookmark from the voice: on the plan");
                 } else {
@@ -1192,17 +1170,9 @@ impl Sink {
             }
             return Ok(false);
         }
-        let voice_now_s = secs(now_ns.saturating_sub(v.speech_started_ns));
-        let voice = v.clock.map();
-        let robot_plan_s = v.sent.plan_s(voice_now_s);
-        let Some(event_s) = reanchor_on(&v.sent, &voice, &v.events_s, robot_plan_s) else {
+        let Some(retimed) = retimed else {
             return Ok(false);
         };
-        let map = VoiceMap::joining(robot_plan_s, voice_now_s, event_s, &voice);
-        let (rest, dropped) = retime(&v.plan, &map, robot_plan_s, voice_now_s);
-        if rest.poses.is_empty() {
-            return Ok(false);
-        }
         // Where the robot is, as the trajectory it follows has it: asking it would take a
         // round trip, and stopping it first would show as a halt.
         let here = trajectory_at(
@@ -1210,21 +1180,23 @@ impl Sink {
             &p.filtered.trajectory,
             secs(now_ns.saturating_sub(p.start_ns)),
         );
-        let filtered = filter_trajectory(&here, &rest, self.config.speed_cap);
+        let filtered = filter_trajectory(&here, &retimed.trajectory, self.config.speed_cap);
         // A new angleInterpolation on the same joints takes over from the one running.
         self.robot.start_trajectory(&filtered.trajectory)?;
         tracing::info!(
             id = p.id,
-            rate = format!("{:.2}", voice.rate),
-            drift_s = format!("{:+.2}", voice.voice_s(event_s) - v.sent.voice_s(event_s)),
+            rate = format!("{:.2}", retimed.rate),
+            drift_s = format!("{:+.2}", retimed.drift_s),
             "the voice is off the plan: re-anchoring the rest of the utterance on it"
         );
-        v.sent = map;
         v.from = here;
-        let speech_left_s = (map.voice_s(f64::from(v.speech_s)) - voice_now_s).max(0.0);
-        let gesture_poses = v.gesture_poses.saturating_sub(dropped);
-        p.extend_at_ns =
-            self.extend_at(&filtered, gesture_poses, now_ns, Some(speech_left_s as f32));
+        let speech_left_s = retimed.speech_left_s;
+        p.extend_at_ns = self.extend_at(
+            &filtered,
+            retimed.gesture_poses,
+            now_ns,
+            Some(speech_left_s as f32),
+        );
         p.filtered = filtered;
         p.start_ns = now_ns;
         p.published = 0;
@@ -2541,6 +2513,7 @@ mod tests {
             .playing
             .as_ref()
             .and_then(|p| p.voice.as_ref())
+            .map(|v| &v.following)
             .expect("following the voice");
         let beats = &v.events_s[..v.events_s.len() - 1];
         let plan = &v.plan;
@@ -2574,11 +2547,12 @@ mod tests {
         let mut out = Vec::new();
         let (t, beats) = started_beats(&mut sink, &mut out);
         assert!(beats.len() >= 4, "{} beats", beats.len());
-        let following = sink
+        let following = &sink
             .playing
             .as_ref()
             .and_then(|p| p.voice.as_deref())
-            .unwrap();
+            .unwrap()
+            .following;
         let (bookmarks, plan) = (following.clock.bookmarks(), following.plan.clone());
         assert_eq!(bookmarks, rhythm.words.len(), "a bookmark before each word");
         let text = said.borrow()[0].clone();
@@ -2586,7 +2560,7 @@ mod tests {
         run_for(&mut sink, t, f64::from(estimate_s) * rate + 3.0, &mut out);
         assert_eq!(dones(&out), vec![1]);
         // Every keyframe of the plan is played once, in order: a re-anchor never goes
-        // back over motion made nor skips any (it may drop one due within 20 ms).
+        // back over motion made nor skips any.
         let played: Vec<&JointPose> = out
             .iter()
             .filter(|m| m.kind == RobotEventKind::Command as u8 && m.utterance_id == 1)
@@ -2604,7 +2578,7 @@ mod tests {
             }
         }
         assert!(
-            skipped <= 2,
+            skipped == 0,
             "{skipped} of {} planned keyframes not played",
             plan.poses.len()
         );

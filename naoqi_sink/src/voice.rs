@@ -26,7 +26,9 @@
 //!
 //! Everything here is pure: times in, times out.
 
+use crate::follow::trajectory_at;
 use crate::robot::Trajectory;
+use crate::safety::{filter_trajectory, JointPose};
 
 /// A drift of the next beat beyond this re-anchors the rest of the utterance, s.
 pub const REANCHOR_S: f64 = 0.08;
@@ -41,7 +43,13 @@ pub const MIN_RATE_SPAN_S: f64 = 0.3;
 /// setting goes from 50 % to 400 %; beyond 2x either way the plan is not worth keeping
 /// in step with, and a wild fit is a bookmark lost, not a voice).
 pub const RATE_RANGE: (f64, f64) = (0.5, 2.0);
-/// A keyframe re-timed to come sooner than this is dropped: the robot is there already.
+/// How much a join may stretch the motion to the next beat: down to half (the voice is
+/// ahead: the hands hurry, as far as the safety filter lets them) and up to four times
+/// (the voice is behind: the hands all but wait for it, as a speaker's do in a pre-stroke
+/// hold).
+pub const JOIN_STRETCH: (f64, f64) = (0.5, 4.0);
+/// A keyframe re-timed to come sooner than this comes this soon: a new trajectory takes a
+/// cycle to reach the robot.
 pub const MIN_LEAD_S: f64 = 0.02;
 
 /// The text for the robot, with a bookmark before each word, and when the plan says the
@@ -135,7 +143,7 @@ impl VoiceMap {
     /// A map that starts where the robot is, `from_plan_s` on the plan at `voice_now_s`,
     /// and reaches `event_plan_s` where `target` puts it (so the robot never goes back
     /// over motion it has made, nor skips any), then follows `target`. The stretch to the
-    /// event stays within [`RATE_RANGE`]: an event too near to make up for is reached as
+    /// event stays within [`JOIN_STRETCH`]: an event too near to make up for is reached as
     /// near as that allows, and the next bookmark corrects the rest.
     pub fn joining(
         from_plan_s: f64,
@@ -145,7 +153,8 @@ impl VoiceMap {
     ) -> VoiceMap {
         let span = event_plan_s - from_plan_s;
         let stretch = if span > 0.0 {
-            ((target.voice_s(event_plan_s) - voice_now_s) / span).clamp(RATE_RANGE.0, RATE_RANGE.1)
+            ((target.voice_s(event_plan_s) - voice_now_s) / span)
+                .clamp(JOIN_STRETCH.0, JOIN_STRETCH.1)
         } else {
             1.0
         };
@@ -183,6 +192,8 @@ pub struct VoiceClock {
     plan_s: Vec<f32>,
     /// (plan s, voice s) of each bookmark heard, in order.
     heard: Vec<(f64, f64)>,
+    /// The last bookmark heard, as an index into `plan_s`.
+    last: Option<usize>,
     map: VoiceMap,
 }
 
@@ -192,6 +203,7 @@ impl VoiceClock {
             first: bookmarks.first,
             plan_s: bookmarks.plan_s.clone(),
             heard: Vec::with_capacity(bookmarks.plan_s.len()),
+            last: None,
             map: VoiceMap::PLAN,
         }
     }
@@ -215,6 +227,7 @@ impl VoiceClock {
             return false;
         }
         self.heard.push((plan_s, voice_s));
+        self.last = Some(k);
         let rate = fitted_rate(&self.heard).map_or(1.0, |(slope, span)| {
             (slope * span + PRIOR_SPAN_S) / (span + PRIOR_SPAN_S)
         });
@@ -225,6 +238,17 @@ impl VoiceClock {
     /// The map the bookmarks heard so far give.
     pub fn map(&self) -> VoiceMap {
         self.map
+    }
+
+    /// When the next bookmark is overdue at `voice_now_s` (the map had the voice there
+    /// already, and it has not said so): the voice is late, at most at that bookmark now,
+    /// so the line through it now at the map's rate. None while it is not due, once the
+    /// last has come, or before any has (a voice that sends none is not late, it is
+    /// silent about it).
+    pub fn overdue(&self, voice_now_s: f64) -> Option<VoiceMap> {
+        let next = f64::from(*self.plan_s.get(self.last? + 1)?);
+        (voice_now_s > self.map.voice_s(next))
+            .then(|| VoiceMap::line(next, voice_now_s, self.map.rate))
     }
 
     pub fn heard_any(&self) -> bool {
@@ -284,8 +308,9 @@ pub fn reanchor_on(
 
 /// The keyframes of `plan` (times in plan seconds from the speech's start) the robot, at
 /// `robot_plan_s`, has still to reach, timed from `voice_now_s` by `map`; and how many
-/// were dropped from the front. Those [`MIN_LEAD_S`] or less ahead are dropped too: the
-/// robot is there already. Times strictly increase as the plan's do, the map rising.
+/// were dropped from the front (those passed). One due sooner than [`MIN_LEAD_S`] comes
+/// then (a command reaches the robot no sooner). Times strictly increase as the plan's
+/// do, the map rising.
 pub fn retime(
     plan: &Trajectory,
     map: &VoiceMap,
@@ -295,8 +320,8 @@ pub fn retime(
     let mut out = Trajectory::default();
     let mut dropped = 0;
     for (&t, pose) in plan.times.iter().zip(&plan.poses) {
-        let lead = map.voice_s(f64::from(t)) - voice_now_s;
-        let ahead = f64::from(t) > robot_plan_s && lead >= MIN_LEAD_S;
+        let lead = (map.voice_s(f64::from(t)) - voice_now_s).max(MIN_LEAD_S);
+        let ahead = f64::from(t) > robot_plan_s;
         if !ahead || out.times.last().is_some_and(|&l| lead as f32 <= l) {
             if out.times.is_empty() {
                 dropped += 1;
@@ -307,6 +332,160 @@ pub fn retime(
         out.poses.push(*pose);
     }
     (out, dropped)
+}
+
+/// A beat plan kept in step with the voice: the voice's clock, the map the robot's
+/// trajectory follows, and what must stay in step. The sink's node feeds it the bookmarks
+/// and sends what it returns ([`Following::hear`]); `eval-speech` drives it with a
+/// simulated voice ([`followed`]).
+#[derive(Debug, Clone)]
+pub struct Following {
+    pub clock: VoiceClock,
+    /// The map the trajectory on the robot follows now.
+    pub sent: VoiceMap,
+    /// The utterance's whole filtered plan, its times from the speech's start.
+    pub plan: Trajectory,
+    /// The plan's beats and the end of its gestures (plan s, sorted).
+    pub events_s: Vec<f32>,
+    /// The plan's poses before the fade into rest.
+    pub gesture_poses: usize,
+    /// The speech's planned length, s.
+    pub speech_s: f32,
+}
+
+/// The rest of an utterance re-timed on the voice, to be filtered and sent.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Retimed {
+    /// The plan's keyframes still ahead, timed from now.
+    pub trajectory: Trajectory,
+    /// The map it follows.
+    pub map: VoiceMap,
+    /// Poses of the rest before the fade into rest.
+    pub gesture_poses: usize,
+    /// The speech still to come as the voice's clock has it, s.
+    pub speech_left_s: f64,
+    /// The voice's rate, and how far off the next beat would have been, s.
+    pub rate: f64,
+    pub drift_s: f64,
+}
+
+impl Following {
+    /// Following `plan` (the filtered trajectory sent, times from the speech's start),
+    /// whose `beats` (s) and gestures' end (the last of its first `gesture_poses` poses)
+    /// must stay in step with the voice reaching `bookmarks`.
+    pub fn new(
+        bookmarks: &Bookmarked,
+        plan: Trajectory,
+        beats: &[f32],
+        gesture_poses: usize,
+        speech_s: f32,
+    ) -> Following {
+        let mut events_s = beats.to_vec();
+        if let Some(&fade_s) = gesture_poses.checked_sub(1).and_then(|i| plan.times.get(i)) {
+            events_s.push(fade_s);
+        }
+        events_s.sort_by(f32::total_cmp);
+        Following {
+            clock: VoiceClock::new(bookmarks),
+            sent: VoiceMap::PLAN,
+            plan,
+            events_s,
+            gesture_poses,
+            speech_s,
+        }
+    }
+
+    /// Takes the bookmarks heard this cycle, (number, voice s); when they moved the
+    /// voice's clock (or the next bookmark is overdue: [`VoiceClock::overdue`]) so that
+    /// the next beat would be more than [`REANCHOR_S`] off, the rest re-timed to be sent
+    /// now (`voice_now_s`); the robot is taken to follow it from then on. A late voice is
+    /// so found out before its bookmark comes, while the robot can still wait for it.
+    pub fn hear(
+        &mut self,
+        marks: impl IntoIterator<Item = (u32, f64)>,
+        voice_now_s: f64,
+    ) -> Option<Retimed> {
+        let mut heard = false;
+        for (number, voice_s) in marks {
+            heard |= self.clock.heard(number, voice_s);
+        }
+        let voice = if heard {
+            self.clock.map()
+        } else {
+            self.clock.overdue(voice_now_s)?
+        };
+        let robot_plan_s = self.sent.plan_s(voice_now_s);
+        let event_s = reanchor_on(&self.sent, &voice, &self.events_s, robot_plan_s)?;
+        let map = VoiceMap::joining(robot_plan_s, voice_now_s, event_s, &voice);
+        let (trajectory, dropped) = retime(&self.plan, &map, robot_plan_s, voice_now_s);
+        if trajectory.poses.is_empty() {
+            return None;
+        }
+        let retimed = Retimed {
+            trajectory,
+            map,
+            gesture_poses: self.gesture_poses.saturating_sub(dropped),
+            speech_left_s: (map.voice_s(f64::from(self.speech_s)) - voice_now_s).max(0.0),
+            rate: voice.rate,
+            drift_s: voice.voice_s(event_s) - self.sent.voice_s(event_s),
+        };
+        self.sent = map;
+        Some(retimed)
+    }
+}
+
+/// What the robot carries out when `plan` (filtered, from `from`, times from the
+/// speech's start) is kept in step with a voice that reaches bookmark k of `bookmarks`
+/// at `voice_s[k]`, heard at the sink's `cycle_s`: each trajectory sent, until the next
+/// took over, as one trajectory from the speech's start. Each re-timed rest is filtered
+/// from where the robot is, as the sink does (`speed_cap`). Pure: for measuring the
+/// following offline.
+pub fn followed(
+    following: &mut Following,
+    bookmarks: &Bookmarked,
+    from: &JointPose,
+    voice_s: &[f64],
+    cycle_s: f64,
+    speed_cap: f32,
+) -> Trajectory {
+    let (mut current, mut current_from, mut current_start) =
+        (following.plan.clone(), *from, 0.0f64);
+    let mut done = Trajectory::default();
+    let end_s = f64::from(following.plan.duration()) * RATE_RANGE.1 + 1.0;
+    let (mut next_mark, mut now) = (0, 0.0f64);
+    while now < end_s {
+        now += cycle_s;
+        let first = next_mark;
+        while next_mark < voice_s.len() && voice_s[next_mark] <= now {
+            next_mark += 1;
+        }
+        let heard = (first..next_mark).map(|k| (bookmarks.first + k as u32, voice_s[k]));
+        let Some(retimed) = following.hear(heard, now) else {
+            continue;
+        };
+
+        let here = trajectory_at(&current_from, &current, now - current_start);
+        keep_until(&mut done, &current, current_start, now);
+        done.times.push(now as f32);
+        done.poses.push(here);
+        current = filter_trajectory(&here, &retimed.trajectory, speed_cap).trajectory;
+        (current_from, current_start) = (here, now);
+    }
+    keep_until(&mut done, &current, current_start, f64::INFINITY);
+    done
+}
+
+/// Appends to `done` the keyframes of `trajectory` (started at `start_s`) due before
+/// `until_s`, timed from 0.
+fn keep_until(done: &mut Trajectory, trajectory: &Trajectory, start_s: f64, until_s: f64) {
+    for (&t, pose) in trajectory.times.iter().zip(&trajectory.poses) {
+        let at = start_s + f64::from(t);
+        if at >= until_s {
+            break;
+        }
+        done.times.push(at as f32);
+        done.poses.push(*pose);
+    }
 }
 
 #[cfg(test)]
@@ -382,6 +561,22 @@ mod tests {
     }
 
     #[test]
+    fn a_bookmark_that_does_not_come_when_due_says_the_voice_is_late() {
+        let mut c = clock(&[0.0, 0.5, 1.0]);
+        assert_eq!(
+            c.overdue(3.0),
+            None,
+            "none heard: a silent voice, not a late one"
+        );
+        assert!(c.heard(1, 0.1));
+        assert_eq!(c.overdue(0.55), None, "bookmark 2 is due at 0.6 s");
+        assert_eq!(c.overdue(0.7), Some(VoiceMap::line(0.5, 0.7, 1.0)));
+        assert!(c.heard(2, 0.9));
+        assert!(c.heard(3, 1.4));
+        assert_eq!(c.overdue(9.0), None, "all have come");
+    }
+
+    #[test]
     fn late_repeated_foreign_and_wild_bookmarks_change_nothing_or_are_bounded() {
         let mut c = clock(&[0.0, 0.5, 1.0]);
         assert!(!c.heard(0, 0.1), "not of this utterance");
@@ -422,10 +617,10 @@ mod tests {
         assert!((join.voice_s(3.0) - voice.voice_s(3.0)).abs() < 1e-12);
         assert!((join.plan_s(1.5) - 1.2).abs() < 1e-12);
         assert!((join.plan_s(join.voice_s(2.5)) - 2.5).abs() < 1e-12);
-        // A beat too near to make up for: stretched no more than twice.
+        // A beat too near to make up for: stretched no more than four times.
         let late = VoiceMap::line(1.0, 9.0, 1.0);
         let join = VoiceMap::joining(1.2, 1.5, 1.4, &late);
-        assert!((join.voice_s(1.4) - (1.5 + 0.2 * RATE_RANGE.1)).abs() < 1e-12);
+        assert!((join.voice_s(1.4) - (1.5 + 0.2 * JOIN_STRETCH.1)).abs() < 1e-12);
     }
 
     #[test]
@@ -444,5 +639,54 @@ mod tests {
         assert!((rest.times[0] - 0.85).abs() < 1e-6 && (rest.times[1] - 1.6).abs() < 1e-6);
         let (none, dropped) = retime(&plan, &map, 2.0, 9.0);
         assert!(none.poses.is_empty() && dropped == 4);
+    }
+
+    #[test]
+    fn a_followed_plan_meets_each_beat_where_a_slower_voice_says_it() {
+        use gesticulate_runtime::pepper::{PepperJoint, REST_POSE};
+        let shoulder = PepperJoint::RShoulderPitch.index();
+        let mut plan = Trajectory::default();
+        for k in 1..=40 {
+            let t = k as f32 * 0.1;
+            let mut pose = REST_POSE;
+            pose[shoulder] = 0.9 + 0.3 * t.sin();
+            plan.times.push(t);
+            plan.poses.push(pose);
+        }
+        let words: Vec<(usize, f32)> = (0..10).map(|k| (k * 3, k as f32 * 0.4)).collect();
+        let bookmarks = insert_bookmarks(&"ab ".repeat(10), &words);
+        let voice = |plan_s: f64| 0.1 + 1.3 * plan_s;
+        let voice_s: Vec<f64> = bookmarks
+            .plan_s
+            .iter()
+            .map(|&p| voice(f64::from(p)))
+            .collect();
+        let beats = [1.0f32, 2.0, 3.0];
+        let mut following = Following::new(&bookmarks, plan.clone(), &beats, 40, 4.0);
+        let done = followed(&mut following, &bookmarks, &REST_POSE, &voice_s, 0.02, 1.0);
+        assert!(
+            done.times.windows(2).all(|w| w[1] > w[0]),
+            "time runs forward"
+        );
+        // Every planned pose is played once, in order, and each beat where the voice is.
+        let mut next = 0;
+        for (t, pose) in plan.times.iter().zip(&plan.poses) {
+            let k = done.poses[next..]
+                .iter()
+                .position(|p| p == pose)
+                .unwrap_or_else(|| panic!("plan pose at {t} s not played after {next}"));
+            next += k + 1;
+            if beats.contains(t) {
+                let at = f64::from(done.times[next - 1]);
+                // Within 0.15 s: the rate is drawn toward the plan's while few
+                // bookmarks are in, so the first beats trail a little.
+                assert!(
+                    (at - voice(f64::from(*t))).abs() < 0.15,
+                    "beat {t} s at {at:.2} s"
+                );
+            }
+        }
+        // Not followed, the last beat would be 1 s early.
+        assert!(voice(3.0) - 3.0 > 0.9);
     }
 }
