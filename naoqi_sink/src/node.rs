@@ -1151,7 +1151,13 @@ impl Sink {
         let voice_now_s = secs(now_ns.saturating_sub(started_ns));
         let retimed = v.following.hear(heard, voice_now_s);
         let clock = &v.following.clock;
-        if let Some(s) = self.speaking.as_mut().filter(|s| s.id == p.id) {
+        // The voice's rate moves only with a bookmark: refitted when some came, not every
+        // cycle.
+        if let Some(s) = self
+            .speaking
+            .as_mut()
+            .filter(|s| s.id == p.id && !self.marks.is_empty())
+        {
             s.voice_rate = clock.overall_rate().map(|r| r * v.plan_rate);
         }
         if !clock.heard_any() {
