@@ -182,13 +182,16 @@ fn the_beats_follow_a_libqi_voice_thirty_percent_slower_than_the_estimate() {
     let interpolations = fake.calls_of("ALMotion", "angleInterpolation");
     let executed = executed_keyframes(&interpolations);
     let plan = executed_keyframes(&interpolations[..1]);
+    // The plan's own clock: its keyframes from when its call came (`say` comes a moment
+    // after, later still on a busy machine).
+    let plan_t = interpolations[0]["t"].as_f64().unwrap();
     let beats = planned_beats(&log);
     assert!(beats.len() >= 4, "{beats:?}");
     let mut drift = 0.0f64;
     for &b in &beats {
         let (_, pose) = plan
             .iter()
-            .find(|(t, _)| (t - say_t - b).abs() < 2e-3)
+            .find(|(t, _)| (t - plan_t - b).abs() < 2e-3)
             .expect("a keyframe at each beat");
         let alike = |p: &Vec<f64>| p.iter().zip(pose).all(|(x, y)| (x - y).abs() < 1e-6);
         let (at, _) = executed
