@@ -1179,14 +1179,13 @@ impl Sink {
         let Some(retimed) = retimed else {
             return Ok(false);
         };
-        // Where the robot is, as the trajectory it follows has it: asking it would take a
-        // round trip, and stopping it first would show as a halt.
-        let here = trajectory_at(
-            &v.from,
-            &p.filtered.trajectory,
-            secs(now_ns.saturating_sub(p.start_ns)),
-        );
-        let filtered = filter_trajectory(&here, &retimed.trajectory, self.config.speed_cap);
+        // Where the robot is, and what it does until the new trajectory takes over, as the
+        // one it follows has them: asking it would take a round trip, and stopping it
+        // first would show as a halt.
+        let elapsed_s = secs(now_ns.saturating_sub(p.start_ns));
+        let here = trajectory_at(&v.from, &p.filtered.trajectory, elapsed_s);
+        let (rest, gesture_poses) = retimed.after(&p.filtered.trajectory, &v.from, elapsed_s);
+        let filtered = filter_trajectory(&here, &rest, self.config.speed_cap);
         // A new angleInterpolation on the same joints takes over from the one running.
         self.robot.start_trajectory(&filtered.trajectory)?;
         tracing::info!(
@@ -1197,12 +1196,8 @@ impl Sink {
         );
         v.from = here;
         let speech_left_s = retimed.speech_left_s;
-        p.extend_at_ns = self.extend_at(
-            &filtered,
-            retimed.gesture_poses,
-            now_ns,
-            Some(speech_left_s as f32),
-        );
+        p.extend_at_ns =
+            self.extend_at(&filtered, gesture_poses, now_ns, Some(speech_left_s as f32));
         p.filtered = filtered;
         p.start_ns = now_ns;
         p.published = 0;
@@ -2565,29 +2560,20 @@ mod tests {
         assert_eq!(text.matches("\\mrk=").count(), bookmarks, "{text}");
         run_for(&mut sink, t, f64::from(estimate_s) * rate + 3.0, &mut out);
         assert_eq!(dones(&out), vec![1]);
-        // Every keyframe of the plan is played once, in order: a re-anchor never goes
-        // back over motion made nor skips any.
-        let played: Vec<&JointPose> = out
+        // Every keyframe of the plan is played, or passed within 0.05 rad on the way to a
+        // re-anchor's hand-over (it takes over 0.1 s on).
+        let played: Vec<JointPose> = out
             .iter()
             .filter(|m| m.kind == RobotEventKind::Command as u8 && m.utterance_id == 1)
-            .map(|m| &m.joints)
+            .map(|m| m.joints)
             .collect();
-        let mut next = 0;
-        let mut skipped = 0;
-        for pose in &plan.poses {
-            match played[next..].iter().position(|p| *p == pose) {
-                Some(k) => {
-                    skipped += k;
-                    next += k + 1;
-                }
-                None => skipped += 1,
-            }
+        for (t, pose) in plan.times.iter().zip(&plan.poses) {
+            let gap = crate::voice::path_gap(pose, &played);
+            assert!(
+                gap <= 0.05,
+                "planned keyframe at {t:.2} s passed {gap} rad away"
+            );
         }
-        assert!(
-            skipped == 0,
-            "{skipped} of {} planned keyframes not played",
-            plan.poses.len()
-        );
         let mut far_from_the_estimate = 0;
         for (b, pose) in &beats {
             let voice = delay_s + rate * f64::from(*b);

@@ -48,9 +48,13 @@ pub const RATE_RANGE: (f64, f64) = (0.5, 2.0);
 /// (the voice is behind: the hands all but wait for it, as a speaker's do in a pre-stroke
 /// hold).
 pub const JOIN_STRETCH: (f64, f64) = (0.5, 4.0);
-/// A keyframe re-timed to come sooner than this comes this soon: a new trajectory takes a
-/// cycle to reach the robot.
-pub const MIN_LEAD_S: f64 = 0.02;
+/// How far ahead a re-anchored trajectory takes over, s. It reaches the robot a cycle or
+/// two after it is planned (the re-anchor's filtering, the network), while the robot goes
+/// on with the old one; so the new one's first keyframe is where the old one has the robot
+/// this much later, and the re-timing starts from there. Planned from the robot's pose
+/// now with a first step of 20 ms, the robot would have moved on by the time it came, and
+/// making that up asked more than a joint's top speed (the soak's speed check caught it).
+pub const MIN_LEAD_S: f64 = 0.1;
 
 /// The text for the robot, with a bookmark before each word, and when the plan says the
 /// voice reaches each bookmark.
@@ -308,9 +312,10 @@ pub fn reanchor_on(
 
 /// The keyframes of `plan` (times in plan seconds from the speech's start) the robot, at
 /// `robot_plan_s`, has still to reach, timed from `voice_now_s` by `map`; and how many
-/// were dropped from the front (those passed). One due sooner than [`MIN_LEAD_S`] comes
-/// then (a command reaches the robot no sooner). Times strictly increase as the plan's
-/// do, the map rising.
+/// were dropped from the front (those passed). Each comes at least the filter's shortest
+/// step ([`crate::safety::MIN_STEP_S`]) after the one before, the first that long after
+/// [`MIN_LEAD_S`] (where the old trajectory hands over): none is skipped, and times
+/// strictly increase.
 pub fn retime(
     plan: &Trajectory,
     map: &VoiceMap,
@@ -320,14 +325,15 @@ pub fn retime(
     let mut out = Trajectory::default();
     let mut dropped = 0;
     for (&t, pose) in plan.times.iter().zip(&plan.poses) {
-        let lead = (map.voice_s(f64::from(t)) - voice_now_s).max(MIN_LEAD_S);
-        let ahead = f64::from(t) > robot_plan_s;
-        if !ahead || out.times.last().is_some_and(|&l| lead as f32 <= l) {
+        if f64::from(t) <= robot_plan_s {
             if out.times.is_empty() {
                 dropped += 1;
             }
             continue;
         }
+        let soonest = out.times.last().map_or(MIN_LEAD_S, |&l| f64::from(l))
+            + f64::from(crate::safety::MIN_STEP_S);
+        let lead = (map.voice_s(f64::from(t)) - voice_now_s).max(soonest);
         out.times.push(lead as f32);
         out.poses.push(*pose);
     }
@@ -353,10 +359,11 @@ pub struct Following {
     pub speech_s: f32,
 }
 
-/// The rest of an utterance re-timed on the voice, to be filtered and sent.
+/// The rest of an utterance re-timed on the voice, to be sent after what the old
+/// trajectory has the robot do for [`MIN_LEAD_S`] from now ([`Retimed::after`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Retimed {
-    /// The plan's keyframes still ahead, timed from now.
+    /// The plan's keyframes still ahead, timed from now (the first after [`MIN_LEAD_S`]).
     pub trajectory: Trajectory,
     /// The map it follows.
     pub map: VoiceMap,
@@ -367,6 +374,39 @@ pub struct Retimed {
     /// The voice's rate, and how far off the next beat would have been, s.
     pub rate: f64,
     pub drift_s: f64,
+}
+
+impl Retimed {
+    /// The trajectory to send now, `elapsed_s` into `old` (the one the robot follows, from
+    /// `old_from`): `old`'s keyframes due from half [`MIN_LEAD_S`] on, the pose it has at
+    /// [`MIN_LEAD_S`], then the re-timed rest; and its poses before the fade into rest. The
+    /// first step is never shorter than half that, however late the trajectory reaches the
+    /// robot within it (a keyframe of `old` due sooner is passed by the straight line to
+    /// the next: a few hundredths of a radian of corner at most).
+    pub fn after(
+        &self,
+        old: &Trajectory,
+        old_from: &JointPose,
+        elapsed_s: f64,
+    ) -> (Trajectory, usize) {
+        let mut out = Trajectory::default();
+        // `old`'s own keyframes due in the second half of the hand-over: a command reaches
+        // the robot well within half of it, so it is not past them yet.
+        for (&t, pose) in old.times.iter().zip(&old.poses) {
+            let lead = f64::from(t) - elapsed_s;
+            if (MIN_LEAD_S / 2.0..MIN_LEAD_S - 1e-3).contains(&lead) {
+                out.times.push(lead as f32);
+                out.poses.push(*pose);
+            }
+        }
+        out.times.push(MIN_LEAD_S as f32);
+        out.poses
+            .push(trajectory_at(old_from, old, elapsed_s + MIN_LEAD_S));
+        let handed_over = out.poses.len();
+        out.times.extend(&self.trajectory.times);
+        out.poses.extend(&self.trajectory.poses);
+        (out, self.gesture_poses + handed_over)
+    }
 }
 
 impl Following {
@@ -414,9 +454,21 @@ impl Following {
         } else {
             self.clock.overdue(voice_now_s)?
         };
-        let robot_plan_s = self.sent.plan_s(voice_now_s);
+        // Where the old trajectory has the robot when the new one takes over.
+        let handover_s = voice_now_s + MIN_LEAD_S;
+        let robot_plan_s = self.sent.plan_s(handover_s);
+        // A beat due before the hand-over is left to land as planned; the next bookmark
+        // re-anchors after it.
+        let robot_now_s = self.sent.plan_s(voice_now_s);
+        if self
+            .events_s
+            .iter()
+            .any(|&e| f64::from(e) > robot_now_s && f64::from(e) <= robot_plan_s)
+        {
+            return None;
+        }
         let event_s = reanchor_on(&self.sent, &voice, &self.events_s, robot_plan_s)?;
-        let map = VoiceMap::joining(robot_plan_s, voice_now_s, event_s, &voice);
+        let map = VoiceMap::joining(robot_plan_s, handover_s, event_s, &voice);
         let (trajectory, dropped) = retime(&self.plan, &map, robot_plan_s, voice_now_s);
         if trajectory.poses.is_empty() {
             return None;
@@ -465,10 +517,13 @@ pub fn followed(
         };
 
         let here = trajectory_at(&current_from, &current, now - current_start);
+        let (rest, _) = retimed.after(&current, &current_from, now - current_start);
         keep_until(&mut done, &current, current_start, now);
-        done.times.push(now as f32);
-        done.poses.push(here);
-        current = filter_trajectory(&here, &retimed.trajectory, speed_cap).trajectory;
+        if done.times.last().is_none_or(|&l| l < now as f32) {
+            done.times.push(now as f32);
+            done.poses.push(here);
+        }
+        current = filter_trajectory(&here, &rest, speed_cap).trajectory;
         (current_from, current_start) = (here, now);
     }
     keep_until(&mut done, &current, current_start, f64::INFINITY);
@@ -483,9 +538,35 @@ fn keep_until(done: &mut Trajectory, trajectory: &Trajectory, start_s: f64, unti
         if at >= until_s {
             break;
         }
+        // A keyframe at the instant of the hand-over before (to f32's precision) is there.
+        if done.times.last().is_some_and(|&l| l >= at as f32) {
+            continue;
+        }
         done.times.push(at as f32);
         done.poses.push(*pose);
     }
+}
+
+/// How near the path through `played` (straight between successive poses, as the robot
+/// interpolates) passes `pose`: the least, over the path, of the largest joint difference,
+/// rad. For the tests of what re-anchoring does to the motion.
+#[cfg(test)]
+pub(crate) fn path_gap(pose: &JointPose, played: &[JointPose]) -> f32 {
+    let gap = |p: &JointPose| {
+        p.iter()
+            .zip(pose)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max)
+    };
+    let mut best = played.first().map_or(f32::INFINITY, gap);
+    for w in played.windows(2) {
+        for k in 1..=50 {
+            let f = k as f32 / 50.0;
+            let p: JointPose = std::array::from_fn(|j| w[0][j] + (w[1][j] - w[0][j]) * f);
+            best = best.min(gap(&p));
+        }
+    }
+    best
 }
 
 #[cfg(test)]
@@ -668,20 +749,24 @@ mod tests {
             done.times.windows(2).all(|w| w[1] > w[0]),
             "time runs forward"
         );
-        // Every planned pose is played once, in order, and each beat where the voice is.
-        let mut next = 0;
+        // Every planned pose is played, or passed within 0.05 rad on the way to a
+        // hand-over (a re-anchor takes over 0.1 s on); each beat is played, where the
+        // voice is.
         for (t, pose) in plan.times.iter().zip(&plan.poses) {
-            let k = done.poses[next..]
-                .iter()
-                .position(|p| p == pose)
-                .unwrap_or_else(|| panic!("plan pose at {t} s not played after {next}"));
-            next += k + 1;
+            let gap = path_gap(pose, &done.poses);
+            assert!(gap <= 0.05, "plan pose at {t} s passed {gap} rad away");
             if beats.contains(t) {
-                let at = f64::from(done.times[next - 1]);
-                // Within 0.15 s: the rate is drawn toward the plan's while few
-                // bookmarks are in, so the first beats trail a little.
+                let k = done
+                    .poses
+                    .iter()
+                    .position(|p| p == pose)
+                    .expect("the beat played");
+                let at = f64::from(done.times[k]);
+                // Within 0.2 s: the rate is drawn toward the plan's while few
+                // bookmarks are in, and a correction takes over 0.1 s after it is
+                // made, so the first beats lead a little.
                 assert!(
-                    (at - voice(f64::from(*t))).abs() < 0.15,
+                    (at - voice(f64::from(*t))).abs() < 0.2,
                     "beat {t} s at {at:.2} s"
                 );
             }
