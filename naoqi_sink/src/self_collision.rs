@@ -423,20 +423,32 @@ fn shoulders_out(pose: &JointPose) -> JointPose {
     p
 }
 
+/// `pose` with the head where `head` has it.
+fn head_as(pose: &JointPose, head: &JointPose) -> JointPose {
+    let mut p = *pose;
+    for joint in [PepperJoint::HeadYaw, PepperJoint::HeadPitch] {
+        p[joint.index()] = head[joint.index()];
+    }
+    p
+}
+
 /// The poses to pass through, in order, on a way from `from` to `to` (`to` last, `from`
 /// not included) that brings no two parts of the body together, each leg a straight
 /// joint-space motion [`motion_is_safe`] allows. The straight way when it is safe; else a
 /// detour: straighten the elbows, move the arms, bend them again, with the upper arms
-/// rolled out from the body first if that is what it takes.
+/// rolled out from the body first if that is what it takes; the head moving with the
+/// arms, or after them, or before them.
 ///
 /// Why: [`avoid`] keeps each step safe by stopping short, so a straight move that passes
 /// through the body (a hand turned through the hips on its way to rest, the elbow's yaw
 /// swinging a bent forearm) ends short of where it was going, and the robot would stay
-/// there. This is the way round. When no detour is safe either, the straight way (the
-/// filter then does what it can).
+/// there. This is the way round. The head has its own turn because a head turned against
+/// an arm raised beside it closes on that arm whichever way the arm goes, until the arm
+/// has come away. When no detour is safe either, the straight way (the filter then does
+/// what it can).
 pub fn route(from: &JointPose, to: &JointPose) -> Vec<JointPose> {
     let straight_out = |p: &JointPose| shoulders_out(&elbows_straight(p));
-    let detours = [
+    let arm_ways = [
         vec![*to],
         vec![elbows_straight(from), elbows_straight(to), *to],
         vec![
@@ -446,9 +458,16 @@ pub fn route(from: &JointPose, to: &JointPose) -> Vec<JointPose> {
             *to,
         ],
     ];
-    detours
+    arm_ways
         .into_iter()
-        .find(|legs| {
+        .flat_map(|legs| {
+            let head_last = legs.iter().map(|p| head_as(p, from)).chain([*to]).collect();
+            let head_first = std::iter::once(head_as(from, to))
+                .chain(legs.iter().map(|p| head_as(p, to)))
+                .collect();
+            [legs, head_last, head_first]
+        })
+        .find(|legs: &Vec<JointPose>| {
             std::iter::once(from)
                 .chain(legs.iter())
                 .zip(legs.iter())
@@ -482,6 +501,32 @@ mod tests {
         assert!(collides(&inside));
         assert!(motion_is_safe(&inside, &inside));
         assert_eq!(avoid(&inside, &inside), (inside, false));
+    }
+
+    #[test]
+    fn a_head_turned_against_a_raised_arm_turns_on_its_own() {
+        // Found by CI's proptest: the left arm straight up, the head turned hard right and
+        // back, 7 mm from the upper arm. Head and arms moving together closed that gap
+        // below the margin on every detour, so the move to rest stopped short.
+        let from: JointPose = [
+            -1.718, -0.706858, -2.08567, 0.3158, -2.08567, -1.56207, -1.82387, 0.02, -2.08567,
+            -1.56207, -2.08567, 0.00872665, -1.82387, 0.02,
+        ];
+        assert!(clearance(&from) >= MARGIN_M);
+        assert!(!motion_is_safe(&from, &REST_POSE));
+        let legs = route(&from, &REST_POSE);
+        assert_eq!(legs.last(), Some(&REST_POSE));
+        let mut at = from;
+        for leg in &legs {
+            assert!(motion_is_safe(&at, leg), "{at:?} to {leg:?}");
+            at = *leg;
+        }
+        // The head turns on a leg of its own, the arms held.
+        let head_alone = std::iter::once(&from)
+            .chain(&legs)
+            .zip(&legs)
+            .any(|(a, b)| (2..PEPPER_JOINTS).all(|i| a[i] == b[i]) && a[..2] != b[..2]);
+        assert!(head_alone, "{legs:?}");
     }
 
     fn limits() -> impl Strategy<Value = JointPose> {
