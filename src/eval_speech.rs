@@ -30,6 +30,7 @@ use gesticulate_naoqi_sink::slicing::{choose_units, time_slice};
 use gesticulate_naoqi_sink::timing::units_needed;
 use gesticulate_naoqi_sink::voice::{followed, insert_bookmarks, Following};
 use gesticulate_runtime::config::load_section;
+use gesticulate_runtime::msg::Unit;
 use gesticulate_runtime::pepper::REST_POSE;
 
 /// Sentences measured without `--text` beside the demo's three ([`crate::demo::SENTENCES`]):
@@ -158,12 +159,14 @@ fn character_voice(text: &str, rhythm: &SpeechRhythm, factor: f64) -> OtherVoice
     }
 }
 
-/// How far each beat of `planned` (its keyframes at `beats`, s) is, in `played`, from
-/// where `voice` says its syllable is: when `played` first reaches the beat's pose, less
-/// the voice's time of the onset, s. A beat whose pose is never reached is left out.
+/// How far each beat of `planned` (its keyframes at `beats`, s, on a plan `plan_rate`
+/// times espeak-ng's timing) is, in `played`, from where `voice` says its syllable is:
+/// when `played` first reaches the beat's pose, less the voice's time of the onset, s. A
+/// beat whose pose is never reached is left out.
 fn beat_offsets(
     planned: &Trajectory,
     beats: &[f32],
+    plan_rate: f32,
     played: &Trajectory,
     voice: &OtherVoice,
 ) -> Vec<f32> {
@@ -172,13 +175,57 @@ fn beat_offsets(
         .filter_map(|&b| {
             let k = planned.times.iter().position(|&t| (t - b).abs() < 1e-4)?;
             let reached = played.poses.iter().position(|p| *p == planned.poses[k])?;
-            let (_, said) = voice.onsets.iter().find(|(o, _)| (o - b).abs() < 1e-4)?;
+            let (_, said) = voice
+                .onsets
+                .iter()
+                .find(|(o, _)| (o * plan_rate - b).abs() < 1e-3)?;
             Some(played.times[reached] - said)
         })
         .collect()
 }
 
-/// Measures every sentence's plans ([`PLANS`]).
+/// One sentence planned on the beats as the sink plans it, through the safety filter.
+struct OnTheBeats {
+    trajectory: Trajectory,
+    beats: Vec<f32>,
+    gesture_poses: usize,
+}
+
+/// `rhythm` planned on the beats as the sink plans it, from units the model makes with
+/// `seed`; and those units.
+fn plan_on(
+    generator: &mut Generator,
+    rhythm: &SpeechRhythm,
+    seed: u64,
+    sink: &SinkConfig,
+) -> anyhow::Result<(OnTheBeats, Vec<Unit>)> {
+    let slice = sink.slice_settings();
+    let slots = units_needed(rhythm.duration_s, slice.pose_rate_hz).max(1);
+    let candidates = generator.generate((slots * sink.candidates) as usize, seed)?;
+    let pauses: Vec<(f32, f32)> = rhythm.pauses.iter().map(|p| (p.start_s, p.end_s)).collect();
+    let plan = plan_beats(
+        &REST_POSE,
+        &candidates,
+        &rhythm.beat_candidates(),
+        &pauses,
+        rhythm.duration_s,
+        &slice,
+        &sink.beat,
+    );
+    let on_the_beats = OnTheBeats {
+        trajectory: filter_trajectory(&REST_POSE, &plan.sliced.trajectory, sink.speed_cap)
+            .trajectory,
+        beats: plan.beats,
+        gesture_poses: plan.sliced.gesture_poses,
+    };
+    Ok((on_the_beats, candidates))
+}
+
+/// Measures every sentence's plans ([`PLANS`]). The sentences are one session to the
+/// other voice: as the sink does, each is followed on a plan at the pace the voice took
+/// over the ones before
+/// ([`gesticulate_naoqi_sink::voice::VoiceClock::rate_against_estimate`]); the first at
+/// espeak-ng's.
 pub fn rows(args: &EvalSpeechArgs, sink: &SinkConfig) -> anyhow::Result<Vec<Row>> {
     use anyhow::Context;
     let model = args.model.clone().unwrap_or_else(default_model_path);
@@ -196,52 +243,41 @@ pub fn rows(args: &EvalSpeechArgs, sink: &SinkConfig) -> anyhow::Result<Vec<Row>
     let measure = MeasureSettings::default();
     let mut draws = Rng::seeded(args.seed);
     let mut out = Vec::new();
+    let mut learned_rate = 1.0f64;
     for (i, text) in texts.iter().enumerate() {
         let rhythm = rhythm_from_espeak(text, &sink.espeak)
             .with_context(|| format!("the rhythm of sentence {}", i + 1))?;
         let duration_s = rhythm.duration_s;
         let onsets = rhythm.beat_candidates();
-        let pauses: Vec<(f32, f32)> = rhythm.pauses.iter().map(|p| (p.start_s, p.end_s)).collect();
+        let seed = args.seed.wrapping_add(i as u64);
+        let filtered = |t: &Trajectory| filter_trajectory(&REST_POSE, t, sink.speed_cap).trajectory;
+        let (on_the_beats, candidates) = plan_on(&mut generator, &rhythm, seed, sink)?;
         let slots = units_needed(duration_s, slice.pose_rate_hz).max(1);
-        let candidates = generator.generate(
-            (slots * sink.candidates) as usize,
-            args.seed.wrapping_add(i as u64),
-        )?;
-        let beat_plan = plan_beats(
-            &REST_POSE,
-            &candidates,
-            &onsets,
-            &pauses,
-            duration_s,
-            &slice,
-            &sink.beat,
-        );
-        let beat_times = beat_plan.beats.clone();
-        let gesture_poses = beat_plan.sliced.gesture_poses;
         let in_a_row = time_slice(
             &REST_POSE,
             &choose_units(&candidates, slots as usize, &REST_POSE),
             &slice,
         );
-        let filtered = |t: &Trajectory| filter_trajectory(&REST_POSE, t, sink.speed_cap).trajectory;
-        let on_the_beats = filtered(&beat_plan.sliced.trajectory);
-        // The same plan against the other voice, as it is and kept in step with it.
+        // The plan against the other voice as it is, and a plan at the session's pace so
+        // far kept in step with it.
+        let slow = character_voice(text, &rhythm, SLOW_VOICE);
+        let slow_onsets: Vec<f32> = slow.onsets.iter().map(|o| o.1).collect();
+        let paced_rhythm = rhythm.scaled(learned_rate as f32);
+        let (paced, _) = plan_on(&mut generator, &paced_rhythm, seed, sink)?;
         let bookmarks = insert_bookmarks(
             text,
-            &rhythm
+            &paced_rhythm
                 .words
                 .iter()
                 .map(|w| (w.byte_range.start, w.start_s))
                 .collect::<Vec<_>>(),
         );
-        let slow = character_voice(text, &rhythm, SLOW_VOICE);
-        let slow_onsets: Vec<f32> = slow.onsets.iter().map(|o| o.1).collect();
         let mut following = Following::new(
             &bookmarks,
-            on_the_beats.clone(),
-            &beat_times,
-            gesture_poses,
-            duration_s,
+            paced.trajectory.clone(),
+            &paced.beats,
+            paced.gesture_poses,
+            paced_rhythm.duration_s,
         );
         let kept_in_step = followed(
             &mut following,
@@ -251,12 +287,27 @@ pub fn rows(args: &EvalSpeechArgs, sink: &SinkConfig) -> anyhow::Result<Vec<Row>
             CYCLE_S,
             sink.speed_cap,
         );
-        let offsets = |played: &Trajectory| beat_offsets(&on_the_beats, &beat_times, played, &slow);
-        let (on_plan, kept) = (offsets(&on_the_beats), offsets(&kept_in_step));
+        if let Some(rate) = following.clock.rate_against_estimate(learned_rate) {
+            learned_rate = rate;
+        }
+        let on_plan = beat_offsets(
+            &on_the_beats.trajectory,
+            &on_the_beats.beats,
+            1.0,
+            &on_the_beats.trajectory,
+            &slow,
+        );
+        let kept = beat_offsets(
+            &paced.trajectory,
+            &paced.beats,
+            paced_rhythm.duration_s / duration_s,
+            &kept_in_step,
+            &slow,
+        );
         let measured = [
             (
                 "beats",
-                on_the_beats.clone(),
+                on_the_beats.trajectory.clone(),
                 &onsets,
                 duration_s,
                 Vec::new(),
@@ -270,7 +321,7 @@ pub fn rows(args: &EvalSpeechArgs, sink: &SinkConfig) -> anyhow::Result<Vec<Row>
             ),
             (
                 "slow-plan",
-                on_the_beats,
+                on_the_beats.trajectory,
                 &slow_onsets,
                 slow.length_s,
                 on_plan,

@@ -539,7 +539,6 @@ impl Sink {
             .filter(|s| s.id == id && end == UtteranceEnd::Finished)
             .and_then(|s| s.voice_rate);
         if let Some(rate) = measured {
-            let rate = rate.clamp(RATE_RANGE.0, RATE_RANGE.1);
             if (rate - self.voice_rate).abs() > 0.05 {
                 tracing::info!(
                     id,
@@ -1158,7 +1157,7 @@ impl Sink {
             .as_mut()
             .filter(|s| s.id == p.id && !self.marks.is_empty())
         {
-            s.voice_rate = clock.overall_rate().map(|r| r * v.plan_rate);
+            s.voice_rate = clock.rate_against_estimate(v.plan_rate);
         }
         if !clock.heard_any() {
             if now_ns >= v.first_deadline_ns {

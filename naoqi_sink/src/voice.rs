@@ -274,6 +274,14 @@ impl VoiceClock {
     pub fn overall_rate(&self) -> Option<f64> {
         fitted_rate(&self.heard).map(|(slope, _)| slope)
     }
+
+    /// The voice's rate against espeak-ng's estimate, on a plan that was the estimate
+    /// scaled by `plan_rate`: the pace to plan the next utterances at (none: the
+    /// bookmarks span too little of this one).
+    pub fn rate_against_estimate(&self, plan_rate: f64) -> Option<f64> {
+        self.overall_rate()
+            .map(|r| (r * plan_rate).clamp(RATE_RANGE.0, RATE_RANGE.1))
+    }
 }
 
 /// The least-squares slope of voice against plan seconds, clamped to [`RATE_RANGE`], and
