@@ -327,6 +327,14 @@ impl Sink {
             Default::default()
         });
         self.state = Some(state);
+        if let Some(rate) = saved.voice_rate.filter(|r| r.is_finite()) {
+            self.voice_rate = rate.clamp(RATE_RANGE.0, RATE_RANGE.1);
+            tracing::info!(
+                "the robot's voice was measured at {:.2} times the estimate: utterances are \
+                 planned at its pace",
+                self.voice_rate
+            );
+        }
         let stopped = saved.stopped;
         let ids = saved
             .queue
@@ -489,9 +497,11 @@ impl Sink {
             })
             .collect();
         let (next_id, stopped) = (self.next_id, self.stopped);
+        let voice_rate = (self.voice_rate != 1.0).then_some(self.voice_rate);
         if let Err(e) = state.update(|s| {
             s.next_id = next_id;
             s.stopped = stopped;
+            s.voice_rate = voice_rate;
             s.playing = playing;
             s.queue = queue;
         }) {
@@ -2608,8 +2618,15 @@ mod tests {
                 assert!(v.is_finite() && v >= l.lower && v <= l.upper, "{j:?} = {v}");
             }
         }
-        // The voice's pace is kept for the next utterance.
+        // The voice's pace is kept for the next utterance, and across a restart.
         assert!((sink.voice_rate - rate).abs() < 0.1, "{}", sink.voice_rate);
+        let state = StateFile::at(dir.path().join("state/sink.json"));
+        sink.state = Some(state.clone());
+        sink.persist();
+        let robot = LogRobot::create(&dir.path().join("after.csv")).unwrap();
+        let mut restarted = Sink::new(espeak_config(), Box::new(robot), 0);
+        restarted.recover(state, 0, &mut out);
+        assert_eq!(restarted.voice_rate, sink.voice_rate);
     }
 
     #[test]

@@ -155,6 +155,10 @@ pub struct SinkState {
     pub queue: Vec<SavedQueued>,
     /// Stopped by `gesticulate stop` and not released: a sink started now stays stopped.
     pub stopped: bool,
+    /// The pace the robot's voice was measured at against espeak-ng's estimate (none:
+    /// not measured, or the estimate's own): a restarted sink plans at it from its first
+    /// utterance, not only once it has heard a whole one.
+    pub voice_rate: Option<f64>,
 }
 
 impl SinkState {
@@ -164,6 +168,7 @@ impl SinkState {
             && self.playing.is_none()
             && self.queue.is_empty()
             && !self.stopped
+            && self.voice_rate.is_none()
     }
 }
 
