@@ -30,13 +30,15 @@
 //! **Measuring** ([`beat_figures`]). AIST++'s beat alignment score (Li et al., "AI
 //! Choreographer", 2021, and its `calculate_beat_scores.py`): the mean, over the motion's
 //! kinematic beats, of `exp(-d² / 2σ²)` with `d` the distance to the nearest speech beat.
-//! Kinematic beats are local minima of the arms' joint-speed norm, on the trajectory
-//! resampled at a uniform rate: a value strictly below every other within a window each
+//! Kinematic beats are local minima of the hands' speed (through Pepper's arm chain, as
+//! AIST++ takes the speed of the body's points, not of its joint angles), on the
+//! trajectory resampled at a uniform rate: a value strictly below every other within a window each
 //! side (AIST++'s `argrelextrema(…, np.less, order)`), where a run of equal values (a hold)
 //! counts as one minimum at its start, the moment the hands stop. (A strict comparison
 //! alone finds no minimum in an exact hold at all.)
 
-use gesticulate_runtime::pepper::{PepperJoint, REST_POSE};
+use gesticulate_runtime::pepper::chain::arm_points;
+use gesticulate_runtime::pepper::{ArmAngles, PepperJoint, Side, REST_POSE};
 use gesticulate_runtime::{Unit, UNIT_POSES};
 
 use crate::follow::trajectory_at;
@@ -415,20 +417,6 @@ fn build(
 // -------------------------------------------------------------------------------------
 // Measures.
 
-/// The joints whose speed makes the kinematic beats: the shoulders and elbows, which
-/// carry the hands through space (not the head, the hands' opening, nor the wrists'
-/// turn of the hand about its own axis).
-pub const BEAT_JOINTS: [PepperJoint; 8] = [
-    PepperJoint::LShoulderPitch,
-    PepperJoint::LShoulderRoll,
-    PepperJoint::LElbowYaw,
-    PepperJoint::LElbowRoll,
-    PepperJoint::RShoulderPitch,
-    PepperJoint::RShoulderRoll,
-    PepperJoint::RElbowYaw,
-    PepperJoint::RElbowRoll,
-];
-
 /// Settings of the measures.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MeasureSettings {
@@ -482,18 +470,23 @@ pub fn resample(start: &JointPose, trajectory: &Trajectory, rate_hz: f32) -> Vec
         .collect()
 }
 
-/// The norm of the [`BEAT_JOINTS`]' velocities between consecutive `samples` taken at
-/// `rate_hz` (value `k` between samples `k` and `k + 1`), rad/s.
-pub fn arm_speed(samples: &[JointPose], rate_hz: f32) -> Vec<f32> {
-    samples
-        .windows(2)
+/// Where Pepper's two hands are at `pose` (torso frame, m), through its own arm chain.
+fn hands(pose: &JointPose) -> [nalgebra::Point3<f64>; 2] {
+    [Side::Left, Side::Right].map(|side| arm_points(&ArmAngles::from_pose(pose, side), side).hand)
+}
+
+/// How fast Pepper's hands move between consecutive `samples` taken at `rate_hz` (value
+/// `k` between samples `k` and `k + 1`): the norm of the two hands' velocities through
+/// the arm chain, m/s. The hands, not the joints, because they are what a person watching
+/// follows: a shoulder and an elbow turning at once can keep the joints' speed up while
+/// the hand all but stops, and a joint at constant speed swings the hand faster or
+/// slower as the arm is straight or bent.
+pub fn hands_speed(samples: &[JointPose], rate_hz: f32) -> Vec<f32> {
+    let at: Vec<[nalgebra::Point3<f64>; 2]> = samples.iter().map(hands).collect();
+    at.windows(2)
         .map(|w| {
-            BEAT_JOINTS
-                .iter()
-                .map(|j| (w[1][j.index()] - w[0][j.index()]).powi(2))
-                .sum::<f32>()
-                .sqrt()
-                * rate_hz
+            let moved = (w[1][0] - w[0][0]).norm_squared() + (w[1][1] - w[0][1]).norm_squared();
+            moved.sqrt() as f32 * rate_hz
         })
         .collect()
 }
@@ -528,7 +521,7 @@ pub fn local_minima(values: &[f32], window: usize) -> Vec<usize> {
 }
 
 /// The kinematic beats of `trajectory` followed from `start`, s: local minima of the
-/// arms' speed ([`arm_speed`], [`local_minima`]) on the trajectory resampled at
+/// hands' speed ([`hands_speed`], [`local_minima`]) on the trajectory resampled at
 /// `settings.beat_rate_hz`, each at the middle of its speed sample's interval.
 pub fn kinematic_beats(
     start: &JointPose,
@@ -536,7 +529,7 @@ pub fn kinematic_beats(
     settings: &MeasureSettings,
 ) -> Vec<f32> {
     let rate = settings.beat_rate_hz.max(1.0);
-    let speed = arm_speed(&resample(start, trajectory, rate), rate);
+    let speed = hands_speed(&resample(start, trajectory, rate), rate);
     let window = (settings.beat_window_s * rate).round().max(1.0) as usize;
     local_minima(&speed, window)
         .into_iter()
@@ -843,7 +836,7 @@ mod tests {
         assert!(p.beats.iter().any(|b| *b < pause.0) && p.beats.iter().any(|b| *b > pause.1));
         let settings = MeasureSettings::default();
         let samples = resample(&REST_POSE, &filtered(&p), settings.beat_rate_hz);
-        let speed = arm_speed(&samples, settings.beat_rate_hz);
+        let speed = hands_speed(&samples, settings.beat_rate_hz);
         let inside: Vec<f32> = speed
             .iter()
             .enumerate()
@@ -858,7 +851,7 @@ mod tests {
         // Without the pause, the hands move through that time.
         let moving = plan(&candidates_for(duration, 3), &speech, &[], duration);
         let samples = resample(&REST_POSE, &filtered(&moving), settings.beat_rate_hz);
-        let speed = arm_speed(&samples, settings.beat_rate_hz);
+        let speed = hands_speed(&samples, settings.beat_rate_hz);
         let rate = settings.beat_rate_hz;
         let during = speed[(pause.0 * rate) as usize..(pause.1 * rate) as usize].iter();
         assert!(during.fold(0.0f32, |a, v| a.max(*v)) > 0.1);
