@@ -129,9 +129,15 @@ pub fn demo(args: DemoArgs, registry: &Registry) -> anyhow::Result<()> {
     ]
     .map(|(k, v)| (k.to_string(), v));
     let mut file = LaunchFile::load(&launch, &sets)?;
-    if args.dry_run {
-        for sink in file.node.iter_mut().filter(|n| n.role == "sink") {
+    for sink in file.node.iter_mut().filter(|n| n.role == "sink") {
+        if args.dry_run {
             sink.args.push("--dry-run".into());
+        }
+        // The demo draws the sim's video once the graph has stopped. Drawn by the sink as
+        // it stops, after its move to rest, it could take longer than the graph's grace:
+        // the sink was killed mid-draw and the demo drew it again anyway.
+        if args.robot == "sim" {
+            sink.args.push("--no-video".into());
         }
     }
     let exe = std::env::current_exe()?;
@@ -246,8 +252,7 @@ pub fn demo(args: DemoArgs, registry: &Registry) -> anyhow::Result<()> {
     gesticulate_runtime::bus::remove_graph_leftovers(&gesticulate_runtime::bus::iceoryx_config()?);
     let reports = run?;
     let frames_written = session.video.finish()?;
-    // The sink draws the sim's video as it stops; when stopping took it longer than the
-    // graph's grace (it was killed mid-draw), the demo draws it.
+    // The sim's video, from the files the sim wrote (the sink was told not to draw it).
     if args.robot == "sim" {
         let video = crate::video::sim::ensure_sim_video(&out.join("sim"))?;
         tracing::info!("the simulated robot's video: {}", video.display());
