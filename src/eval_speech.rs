@@ -25,7 +25,7 @@ use gesticulate_naoqi_sink::beats::{
 use gesticulate_naoqi_sink::config::SinkConfig;
 use gesticulate_naoqi_sink::rhythm::{rhythm_from_espeak, SpeechRhythm};
 use gesticulate_naoqi_sink::robot::Trajectory;
-use gesticulate_naoqi_sink::safety::filter_trajectory;
+use gesticulate_naoqi_sink::safety::{filter_trajectory, filter_trajectory_holding};
 use gesticulate_naoqi_sink::slicing::{choose_units, time_slice};
 use gesticulate_naoqi_sink::timing::units_needed;
 use gesticulate_naoqi_sink::voice::{followed, insert_bookmarks, Following};
@@ -213,8 +213,13 @@ fn plan_on(
         &sink.beat,
     );
     let on_the_beats = OnTheBeats {
-        trajectory: filter_trajectory(&REST_POSE, &plan.sliced.trajectory, sink.speed_cap)
-            .trajectory,
+        trajectory: filter_trajectory_holding(
+            &REST_POSE,
+            &plan.sliced.trajectory,
+            &plan.sliced.holds,
+            sink.speed_cap,
+        )
+        .trajectory,
         beats: plan.beats,
         gesture_poses: plan.sliced.gesture_poses,
     };

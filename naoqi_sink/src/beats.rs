@@ -88,7 +88,8 @@ impl Default for BeatSettings {
 /// An utterance planned on its beats.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct BeatPlan {
-    /// The trajectory (still to go through [`crate::safety::filter_trajectory`]) and
+    /// The trajectory (still to go through
+    /// [`crate::safety::filter_trajectory_holding`], with its holds) and
     /// where its move to rest begins.
     pub sliced: Sliced,
     /// Where the strokes end, s from the start: a subset of the candidates, in order.
@@ -239,11 +240,13 @@ struct TooShort {
     beat: usize,
 }
 
-/// Keyframes being laid down, with the pose the hands hold after the last.
+/// Keyframes being laid down, with the pose the hands hold after the last, and which
+/// keyframes are holds.
 struct Keyframes {
     times: Vec<f32>,
     poses: Vec<JointPose>,
     held: JointPose,
+    holds: Vec<usize>,
 }
 
 impl Keyframes {
@@ -252,9 +255,10 @@ impl Keyframes {
     }
 
     /// The held pose again at `t_s` (nothing when that is no later than the filter's
-    /// shortest step: the hands are still there anyway).
+    /// shortest step: the hands are still there anyway), marked as a hold.
     fn hold_until(&mut self, t_s: f32) {
         if t_s - self.last_s() >= MIN_STEP_S {
+            self.holds.push(self.times.len());
             self.times.push(t_s);
             self.poses.push(self.held);
         }
@@ -338,6 +342,7 @@ fn build(
         times: Vec::with_capacity(total * UNIT_POSES + 2 * phrases.len() + 16),
         poses: Vec::with_capacity(total * UNIT_POSES + 2 * phrases.len() + 16),
         held: *start,
+        holds: Vec::new(),
     };
     let mut warps = Vec::with_capacity(total);
     let mut used = 0;
@@ -401,6 +406,9 @@ fn build(
         *last = REST_POSE;
     }
     let gesture_poses = gestures_end.unwrap_or(kf.times.len());
+    // The last keyframe is the end at rest, wherever the robot got to before it.
+    let n = kf.times.len();
+    kf.holds.retain(|&k| k + 1 < n);
     Ok(BeatPlan {
         sliced: Sliced {
             trajectory: Trajectory {
@@ -408,6 +416,7 @@ fn build(
                 poses: kf.poses,
             },
             gesture_poses,
+            holds: kf.holds,
         },
         beats: beats.to_vec(),
         warps,
@@ -665,7 +674,7 @@ pub fn beat_figures(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::safety::filter_trajectory;
+    use crate::safety::{filter_trajectory, filter_trajectory_holding};
     use gesticulate_runtime::pepper::mirror_pose;
     use gesticulate_runtime::PEPPER_JOINTS;
     use rand::{Rng, SeedableRng};
@@ -770,8 +779,17 @@ mod tests {
         )
     }
 
+    /// How far the nearest of `times` is from `t`, s.
+    fn nearest_s(times: &[f32], t: f32) -> f32 {
+        times
+            .iter()
+            .map(|m| (m - t).abs())
+            .fold(f32::INFINITY, f32::min)
+    }
+
     fn filtered(plan: &BeatPlan) -> Trajectory {
-        filter_trajectory(&REST_POSE, &plan.sliced.trajectory, 0.5).trajectory
+        let s = &plan.sliced;
+        filter_trajectory_holding(&REST_POSE, &s.trajectory, &s.holds, 0.5).trajectory
     }
 
     #[test]
@@ -785,16 +803,84 @@ mod tests {
             assert!(p.beats.iter().all(|b| speech.contains(b)), "{:?}", p.beats);
             let motion = kinematic_beats(&REST_POSE, &filtered(&p), &MeasureSettings::default());
             for b in &p.beats {
-                let nearest = motion
-                    .iter()
-                    .map(|m| (m - b).abs())
-                    .fold(f32::INFINITY, f32::min);
+                let nearest = nearest_s(&motion, *b);
                 assert!(
                     nearest <= 1.0 / RATE,
                     "seed {seed}: beat {b} has its nearest speed minimum {nearest} s away; {motion:?}"
                 );
             }
         }
+    }
+
+    #[test]
+    fn a_beat_the_filter_turns_aside_still_stops_on_the_beat() {
+        // The left forearm turned in and bent across the body: the units reach into the
+        // tablet, so the self-collision check turns strokes aside and the beats' poses are
+        // not reached. Held still where the stroke ended, the hands stop on the beat all
+        // the same; gone on toward the pose not reached, they would slide through it.
+        let settings = MeasureSettings::default();
+        let (mut turned_aside, mut slid) = (0, 0);
+        for seed in 1..=4 {
+            let duration = 6.0;
+            let mut units = candidates_for(duration, seed);
+            for pose in units.iter_mut().flat_map(|u| u.poses.iter_mut()) {
+                pose[PepperJoint::LElbowYaw.index()] = -0.3;
+                pose[PepperJoint::LElbowRoll.index()] -= 0.5;
+            }
+            let speech = syllables(duration, 0.3, 0.7, None, seed);
+            let p = plan(&units, &speech, &[], duration);
+            let s = &p.sliced;
+            let held = filter_trajectory_holding(&REST_POSE, &s.trajectory, &s.holds, 0.5);
+            let unheld = filter_trajectory(&REST_POSE, &s.trajectory, 0.5);
+            assert!(
+                held.avoided_collisions > 0,
+                "seed {seed}: nothing to turn aside"
+            );
+            let motion = kinematic_beats(&REST_POSE, &held.trajectory, &settings);
+            for b in &p.beats {
+                let k = s.trajectory.times.iter().position(|t| t == b).unwrap();
+                assert!(
+                    s.holds.contains(&(k + 1)),
+                    "seed {seed}: the beat at {b} is held"
+                );
+                if held.trajectory.poses[k] == s.trajectory.poses[k] {
+                    continue;
+                }
+                turned_aside += 1;
+                assert_eq!(held.trajectory.poses[k + 1], held.trajectory.poses[k]);
+                slid += usize::from(unheld.trajectory.poses[k + 1] != unheld.trajectory.poses[k]);
+                let nearest = nearest_s(&motion, *b);
+                assert!(
+                    nearest <= 1.0 / RATE,
+                    "seed {seed}: beat {b}, minimum {nearest} s off"
+                );
+            }
+        }
+        assert!(turned_aside >= 3, "{turned_aside} beats turned aside");
+        assert!(
+            slid >= 1,
+            "without the holds, {slid} of {turned_aside} slide on"
+        );
+    }
+
+    #[test]
+    fn a_hold_keeps_the_robot_where_the_step_before_left_it() {
+        // A pose too far for one step at the cap, then the same pose again as a hold.
+        let mut far = REST_POSE;
+        far[PepperJoint::RShoulderPitch.index()] = -1.0;
+        let t = Trajectory {
+            times: vec![0.1, 0.6],
+            poses: vec![far, far],
+        };
+        let held = filter_trajectory_holding(&REST_POSE, &t, &[1], 0.5).trajectory;
+        assert_ne!(held.poses[0], far, "too far for one step");
+        assert_eq!(held.poses[1], held.poses[0]);
+        let unheld = filter_trajectory(&REST_POSE, &t, 0.5).trajectory;
+        assert_eq!(unheld.poses[0], held.poses[0]);
+        assert_ne!(
+            unheld.poses[1], unheld.poses[0],
+            "without the hold it goes on"
+        );
     }
 
     #[test]

@@ -62,7 +62,9 @@ use crate::persist::{
 };
 use crate::rhythm::TaggedText;
 use crate::robot::{Robot, RobotError, VoiceMark};
-use crate::safety::{filter_step, filter_trajectory, safe_pose, Filtered, JointPose};
+use crate::safety::{
+    filter_step, filter_trajectory, filter_trajectory_holding, safe_pose, Filtered, JointPose,
+};
 use crate::slicing::{choose_units, rest_trajectory, time_slice, SliceSettings};
 use crate::timing::{unit_requests, units_needed};
 use crate::voice::{insert_bookmarks, Following, RATE_RANGE};
@@ -965,7 +967,12 @@ impl Sink {
         if sliced.trajectory.poses.is_empty() {
             return None;
         }
-        let filtered = filter_trajectory(start, &sliced.trajectory, self.config.speed_cap);
+        let filtered = filter_trajectory_holding(
+            start,
+            &sliced.trajectory,
+            &sliced.holds,
+            self.config.speed_cap,
+        );
         if filtered.clamped_total() > 0 {
             tracing::info!(
                 id,

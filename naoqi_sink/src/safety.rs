@@ -117,6 +117,23 @@ impl Filtered {
 /// begins): times made strictly increasing and > 0, each command passed through
 /// [`filter_step`] from the previous one. `start` is first made safe with [`safe_pose`].
 pub fn filter_trajectory(start: &JointPose, trajectory: &Trajectory, speed_cap: f32) -> Filtered {
+    filter_trajectory_holding(start, trajectory, &[], speed_cap)
+}
+
+/// [`filter_trajectory`], where the keyframes at `holds` (sorted indices) hold still: each
+/// is the command before it again, whatever pose it names.
+///
+/// Why: a hold repeats the pose before it (a stroke's end held, so the hands stop on the
+/// beat; a pause). Where the filter could not reach that pose (the self-collision check
+/// turned the stroke aside, or the speed cap left it short), going on toward it during
+/// the hold would keep the hands moving through the beat, and the stop would come a hold
+/// late or not at all.
+pub fn filter_trajectory_holding(
+    start: &JointPose,
+    trajectory: &Trajectory,
+    holds: &[usize],
+    speed_cap: f32,
+) -> Filtered {
     let (mut prev, _) = safe_pose(start);
     let n = trajectory.poses.len();
     let mut out = Trajectory {
@@ -134,6 +151,11 @@ pub fn filter_trajectory(start: &JointPose, trajectory: &Trajectory, speed_cap: 
         } else {
             times_fixed += 1;
             prev_t + MIN_STEP_S
+        };
+        let target = if holds.binary_search(&k).is_ok() {
+            &prev
+        } else {
+            target
         };
         let step = filter_step(&prev, target, t - prev_t, speed_cap);
         out.times.push(t);

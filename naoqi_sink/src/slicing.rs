@@ -182,6 +182,10 @@ pub struct Sliced {
     /// Poses before the fade into rest: the sink extends the gestures from the last of
     /// them when the speech outlasts its estimate.
     pub gesture_poses: usize,
+    /// Keyframes that hold still (sorted): the end of a stroke held, a pause. The filter
+    /// keeps the robot where the keyframe before left it
+    /// ([`crate::safety::filter_trajectory_holding`]).
+    pub holds: Vec<usize>,
 }
 
 /// The trajectory of an utterance: `units` one after the other at the pose rate (pose
@@ -218,6 +222,7 @@ pub fn time_slice(start: &JointPose, units: &[Unit], settings: &SliceSettings) -
             poses,
         },
         gesture_poses: n - fade_out,
+        holds: Vec::new(),
     }
 }
 
