@@ -50,6 +50,34 @@ fn check_outputs(out: &Path) {
     assert!(utterances[0]["units"].as_u64().unwrap() >= 1);
     assert!(summary["end_to_end_imitation"]["p50_ns"].as_u64().unwrap() > 0);
 
+    // The sim's own record, enough to measure the gestures against the speech from the
+    // outputs alone: its pose every cycle and when the sentence was said, on one clock.
+    let sim = out.join("sim");
+    let rows = gesticulate_runtime::csv::read_pose_csv(sim.join("sim_pose.csv")).unwrap();
+    let speech_csv = std::fs::read_to_string(sim.join("sim_speech.csv")).unwrap();
+    let mut lines = speech_csv.lines();
+    assert_eq!(
+        lines.next(),
+        Some(gesticulate_naoqi_sink::sim::SPEECH_CSV_HEADER)
+    );
+    let said: Vec<_> = lines
+        .map(|l| gesticulate_naoqi_sink::sim::SpeechRow::parse(l).unwrap_or_else(|| panic!("{l}")))
+        .collect();
+    assert_eq!(said.len(), 1, "{speech_csv}");
+    assert!(said[0].text.starts_with("Hello!"), "{speech_csv}");
+    let (first, last) = (rows.first().unwrap().t, rows.last().unwrap().t);
+    assert!(
+        first <= said[0].start && said[0].end <= last,
+        "the sentence {:.2}..{:.2} s within the poses' {first:.2}..{last:.2} s",
+        said[0].start,
+        said[0].end
+    );
+    // The sim's cycle: a row every 20 ms.
+    let mut steps: Vec<f64> = rows.windows(2).map(|w| w[1].t - w[0].t).collect();
+    steps.sort_by(f64::total_cmp);
+    let median = steps[steps.len() / 2];
+    assert!((median - 0.02).abs() < 0.002, "median step {median} s");
+
     // The MCAP recording holds the services' channels.
     let messages = gesticulate_runtime::mcap_io::read_messages(&out.join("demo.mcap")).unwrap();
     let channels: std::collections::BTreeSet<String> =

@@ -704,7 +704,16 @@ impl Sink {
         });
         // Kept before the answer goes out: an accepted utterance is never lost to a crash.
         self.persist();
-        SpeechResponse::accepted(id, estimate.seconds, units)
+        // The answer says how long the robot's own voice will take, at the pace measured
+        // on it: the pace the beats will be planned at (`start_utterance`). The queue keeps
+        // the estimate itself, scaled when the utterance starts by the pace of that moment.
+        let expected_s = if self.queue.back().is_some_and(|q| q.beats.is_some()) {
+            estimate.seconds * self.voice_rate as f32
+        } else {
+            estimate.seconds
+        };
+        let expected_units = units_needed(expected_s, self.config.pose_rate_hz).max(1);
+        SpeechResponse::accepted(id, expected_s, expected_units)
     }
 
     /// A retargeted pose arrived: streamed to the robot when nothing else plays.
@@ -2634,6 +2643,18 @@ mod tests {
         let mut restarted = Sink::new(espeak_config(), Box::new(robot), 0);
         restarted.recover(state, 0, &mut out);
         assert_eq!(restarted.voice_rate, sink.voice_rate);
+        // And the answer to the next request says how long that voice will take.
+        let reply = restarted.accept(&request(VOICED_TEXT, None), 0);
+        let expected = estimate_s * restarted.voice_rate as f32;
+        assert!(
+            (reply.duration_s - expected).abs() < 0.01,
+            "{} s, at the voice's pace {expected} s",
+            reply.duration_s
+        );
+        assert_eq!(
+            reply.units,
+            units_needed(expected, restarted.config.pose_rate_hz).max(1)
+        );
     }
 
     #[test]
