@@ -86,6 +86,11 @@ pub struct Row {
     /// (positive: late).
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub beat_offsets_s: Vec<f32>,
+    /// Of the plan's beats, how many put the hands where the units had them: the rest
+    /// the safety filter turned aside (a pose reaching into the body); 0 of 0 for the
+    /// slicer, which plans no beat.
+    pub beat_poses: usize,
+    pub beat_poses_reached: usize,
 }
 
 /// The score of `trajectory`'s kinematic beats against `onsets` shifted at random and
@@ -189,6 +194,18 @@ struct OnTheBeats {
     trajectory: Trajectory,
     beats: Vec<f32>,
     gesture_poses: usize,
+    /// How many beats' poses the filtered trajectory reaches as planned.
+    beat_poses_reached: usize,
+}
+
+/// How many of the beats (keyframes of `planned` at those times, s) `filtered` reaches
+/// exactly, rather than somewhere the safety filter turned the hands aside to.
+fn beat_poses_reached(planned: &Trajectory, beats: &[f32], filtered: &Trajectory) -> usize {
+    beats
+        .iter()
+        .filter_map(|&b| planned.times.iter().position(|&t| (t - b).abs() < 1e-4))
+        .filter(|&k| filtered.poses.contains(&planned.poses[k]))
+        .count()
 }
 
 /// `rhythm` planned on the beats as the sink plans it, from units the model makes with
@@ -212,14 +229,16 @@ fn plan_on(
         &slice,
         &sink.beat,
     );
+    let trajectory = filter_trajectory_holding(
+        &REST_POSE,
+        &plan.sliced.trajectory,
+        &plan.sliced.holds,
+        sink.speed_cap,
+    )
+    .trajectory;
     let on_the_beats = OnTheBeats {
-        trajectory: filter_trajectory_holding(
-            &REST_POSE,
-            &plan.sliced.trajectory,
-            &plan.sliced.holds,
-            sink.speed_cap,
-        )
-        .trajectory,
+        beat_poses_reached: beat_poses_reached(&plan.sliced.trajectory, &plan.beats, &trajectory),
+        trajectory,
         beats: plan.beats,
         gesture_poses: plan.sliced.gesture_poses,
     };
@@ -316,6 +335,7 @@ pub fn rows(args: &EvalSpeechArgs, sink: &SinkConfig) -> anyhow::Result<Vec<Row>
                 &onsets,
                 duration_s,
                 Vec::new(),
+                (on_the_beats.beats.len(), on_the_beats.beat_poses_reached),
             ),
             (
                 "slicer",
@@ -323,6 +343,7 @@ pub fn rows(args: &EvalSpeechArgs, sink: &SinkConfig) -> anyhow::Result<Vec<Row>
                 &onsets,
                 duration_s,
                 Vec::new(),
+                (0, 0),
             ),
             (
                 "slow-plan",
@@ -330,6 +351,7 @@ pub fn rows(args: &EvalSpeechArgs, sink: &SinkConfig) -> anyhow::Result<Vec<Row>
                 &slow_onsets,
                 slow.length_s,
                 on_plan,
+                (on_the_beats.beats.len(), on_the_beats.beat_poses_reached),
             ),
             (
                 "slow-follow",
@@ -337,9 +359,12 @@ pub fn rows(args: &EvalSpeechArgs, sink: &SinkConfig) -> anyhow::Result<Vec<Row>
                 &slow_onsets,
                 slow.length_s,
                 kept,
+                (paced.beats.len(), paced.beat_poses_reached),
             ),
         ];
-        for (plan, played, onsets, duration_s, beat_offsets_s) in measured {
+        for (plan, played, onsets, duration_s, beat_offsets_s, (beat_poses, beat_poses_reached)) in
+            measured
+        {
             let figures = beat_figures(&REST_POSE, &played, onsets, &measure);
             let (score_shifted, score_permuted) =
                 chance_scores(&played, onsets, duration_s, &measure, &mut draws);
@@ -355,6 +380,8 @@ pub fn rows(args: &EvalSpeechArgs, sink: &SinkConfig) -> anyhow::Result<Vec<Row>
                 p99_speed: figures.p99_speed,
                 p99_jerk: figures.p99_jerk,
                 beat_offsets_s,
+                beat_poses,
+                beat_poses_reached,
             });
         }
     }
@@ -402,8 +429,18 @@ pub fn table(rows: &[Row]) -> String {
             p99_speed: mean(|r| r.p99_speed),
             p99_jerk: mean(|r| r.p99_jerk),
             beat_offsets_s: Vec::new(),
+            beat_poses: 0,
+            beat_poses_reached: 0,
         };
         line(&mut s, "mean", &r);
+    }
+    let beats: Vec<&Row> = rows.iter().filter(|r| r.plan == "beats").collect();
+    if !beats.is_empty() {
+        s.push_str(&format!(
+            "beats: {} of {} beat poses reached as planned; the safety filter turned the rest aside\n",
+            beats.iter().map(|r| r.beat_poses_reached).sum::<usize>(),
+            beats.iter().map(|r| r.beat_poses).sum::<usize>(),
+        ));
     }
     for plan in ["slow-plan", "slow-follow"] {
         let mut offsets: Vec<f32> = rows

@@ -7,7 +7,8 @@
 use std::hint::black_box;
 
 use anyhow::Context;
-use gesticulate_naoqi_sink::safety::filter_trajectory;
+use gesticulate_naoqi_sink::beats::{plan_beats, BeatSettings};
+use gesticulate_naoqi_sink::safety::{filter_trajectory, filter_trajectory_holding};
 use gesticulate_naoqi_sink::self_collision;
 use gesticulate_naoqi_sink::slicing::{choose_units, time_slice, SliceSettings};
 use gesticulate_naoqi_sink::timing::units_needed;
@@ -326,6 +327,41 @@ pub fn run(profile: Profile) -> anyhow::Result<Vec<Compute>> {
             black_box(filter_trajectory(
                 &REST_POSE,
                 &trajectory,
+                settings.speed_cap,
+            ));
+            Ok(())
+        })?,
+        per_second: None,
+    });
+    // The same utterance planned on its beats as the sink plans it (naoqi_sink/src/beats.rs),
+    // beside the row above: units chosen for the continuation and checked against the body,
+    // warped into phrases onto stressed syllables a few tenths of a second apart, held, and
+    // filtered with the holds.
+    let syllables: Vec<f32> = (1..)
+        .map(|k| 0.35 * k as f32)
+        .take_while(|&t| t < UTTERANCE_S - 0.3)
+        .collect();
+    let beat_settings = BeatSettings::default();
+    results.push(Compute {
+        name: format!(
+            "sink: plan a {UTTERANCE_S} s utterance on {} stressed syllables ({} units)",
+            syllables.len(),
+            candidates.len()
+        ),
+        time: time_calls(calls(profile, false), |_| {
+            let plan = plan_beats(
+                &REST_POSE,
+                &candidates,
+                &syllables,
+                &[],
+                UTTERANCE_S,
+                &settings,
+                &beat_settings,
+            );
+            black_box(filter_trajectory_holding(
+                &REST_POSE,
+                &plan.sliced.trajectory,
+                &plan.sliced.holds,
                 settings.speed_cap,
             ));
             Ok(())

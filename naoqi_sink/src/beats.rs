@@ -44,6 +44,7 @@ use gesticulate_runtime::{Unit, UNIT_POSES};
 use crate::follow::trajectory_at;
 use crate::robot::Trajectory;
 use crate::safety::{JointPose, MIN_STEP_S};
+use crate::self_collision;
 use crate::slicing::{
     blend_junction, choose_units, choose_units_by, fade_poses, finite_poses, jump_time, lerp_pose,
     rest_trajectory, smoothstep, time_slice, SliceSettings, Sliced,
@@ -231,6 +232,23 @@ fn continuation_cost(played: &[JointPose; 2], unit: &Unit) -> f32 {
             &step(&played[0], &played[1]),
             &step(&unit.poses[0], &unit.poses[1]),
         )
+        + BODY_COST_S * poses_in_the_body(unit) as f32
+}
+
+/// What each pose of a unit that reaches into Pepper's body adds to its cost, s: about a
+/// full-range jump of the slowest joint, so a clear unit is taken over one in the body
+/// unless it would jump much further. The model learned from people, whose arms cross in
+/// front of a chest where Pepper has its tablet; the safety filter turns such poses aside,
+/// and a stroke turned aside is not the gesture planned, nor on its beat.
+const BODY_COST_S: f32 = 0.5;
+
+/// How many of `unit`'s poses the safety filter would turn aside: closer to the body than
+/// its margin ([`self_collision::MARGIN_M`]).
+fn poses_in_the_body(unit: &Unit) -> usize {
+    unit.poses
+        .iter()
+        .filter(|p| self_collision::clearance(p) < self_collision::MARGIN_M)
+        .count()
 }
 
 /// The phrase ending on beat `beat` (an index) leaves no time for its preparation or for
@@ -762,6 +780,17 @@ mod tests {
         out
     }
 
+    /// `unit` with the left hand pressed into the belly all through it, the rest of the
+    /// gesture as it was: a unit the safety filter must turn aside.
+    fn into_the_body(unit: &mut Unit) {
+        use PepperJoint::*;
+        for pose in unit.poses.iter_mut() {
+            pose[LShoulderRoll.index()] = 0.00873;
+            pose[LElbowYaw.index()] = -0.4;
+            pose[LElbowRoll.index()] = -1.56;
+        }
+    }
+
     /// What the sink asks the generator for: 4 candidates a slot.
     fn candidates_for(duration: f32, seed: u64) -> Vec<Unit> {
         gesture_units(units_needed(duration, RATE) as usize * 4, seed)
@@ -823,10 +852,7 @@ mod tests {
         for seed in 1..=4 {
             let duration = 6.0;
             let mut units = candidates_for(duration, seed);
-            for pose in units.iter_mut().flat_map(|u| u.poses.iter_mut()) {
-                pose[PepperJoint::LElbowYaw.index()] = -0.3;
-                pose[PepperJoint::LElbowRoll.index()] -= 0.5;
-            }
+            units.iter_mut().for_each(into_the_body);
             let speech = syllables(duration, 0.3, 0.7, None, seed);
             let p = plan(&units, &speech, &[], duration);
             let s = &p.sliced;
@@ -861,6 +887,48 @@ mod tests {
             slid >= 1,
             "without the holds, {slid} of {turned_aside} slide on"
         );
+    }
+
+    #[test]
+    fn units_reaching_into_the_body_are_passed_over_for_clear_ones() {
+        // Three candidates of each four have the left hand pressed into the belly, as the
+        // model's units often reach into Pepper's body, and the robot starts with its hand
+        // there: those units are the nearest to go on with, so only what the body costs
+        // makes the plan take the fourth. It does, so the filter turns no stroke aside and
+        // every beat's pose is the one planned.
+        for seed in 1..=4 {
+            let duration = 6.0;
+            let mut units = candidates_for(duration, seed);
+            for (k, unit) in units.iter_mut().enumerate() {
+                if k % 4 != 3 {
+                    into_the_body(unit);
+                }
+            }
+            let in_the_body = units.iter().filter(|u| poses_in_the_body(u) > 0).count();
+            assert_eq!(in_the_body, units.len() - units.len() / 4, "seed {seed}");
+            let start = units[0].poses[0];
+            let speech = syllables(duration, 0.3, 0.7, None, seed);
+            let p = plan_beats(
+                &start,
+                &units,
+                &speech,
+                &[],
+                duration,
+                &SliceSettings::default(),
+                &BeatSettings::default(),
+            );
+            assert!(p.beats.len() >= 3, "seed {seed}: {} beats", p.beats.len());
+            let s = &p.sliced;
+            let held = filter_trajectory_holding(&start, &s.trajectory, &s.holds, 0.5);
+            assert_eq!(held.avoided_collisions, 0, "seed {seed}");
+            for b in &p.beats {
+                let k = s.trajectory.times.iter().position(|t| t == b).unwrap();
+                assert_eq!(
+                    held.trajectory.poses[k], s.trajectory.poses[k],
+                    "seed {seed}: the beat at {b} s"
+                );
+            }
+        }
     }
 
     #[test]

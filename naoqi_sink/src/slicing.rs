@@ -94,11 +94,12 @@ pub fn choose_units_by(
         } else {
             from + per_slot
         };
+        // Each candidate's cost once: it may check the unit against the body.
         let best = candidates[from..to]
             .iter()
-            .min_by(|a, b| cost(&played, a).total_cmp(&cost(&played, b)))
-            .copied()
-            .unwrap_or(candidates[from]);
+            .map(|u| (cost(&played, u), u))
+            .min_by(|a, b| a.0.total_cmp(&b.0))
+            .map_or(candidates[from], |(_, u)| *u);
         played = [best.poses[UNIT_POSES - 2], best.poses[UNIT_POSES - 1]];
         out.push(best);
     }
