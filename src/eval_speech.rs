@@ -178,7 +178,7 @@ fn beat_offsets(
     beats
         .iter()
         .filter_map(|&b| {
-            let k = planned.times.iter().position(|&t| (t - b).abs() < 1e-4)?;
+            let k = beat_keyframe(planned, b)?;
             let reached = played.poses.iter().position(|p| *p == planned.poses[k])?;
             let (_, said) = voice
                 .onsets
@@ -203,9 +203,18 @@ struct OnTheBeats {
 fn beat_poses_reached(planned: &Trajectory, beats: &[f32], filtered: &Trajectory) -> usize {
     beats
         .iter()
-        .filter_map(|&b| planned.times.iter().position(|&t| (t - b).abs() < 1e-4))
+        .filter_map(|&b| beat_keyframe(planned, b))
         .filter(|&k| filtered.poses.contains(&planned.poses[k]))
         .count()
+}
+
+/// The keyframe of `planned` a beat at `beat_s` ends on: the planner makes every beat a
+/// keyframe.
+fn beat_keyframe(planned: &Trajectory, beat_s: f32) -> Option<usize> {
+    planned
+        .times
+        .iter()
+        .position(|&t| (t - beat_s).abs() < 1e-4)
 }
 
 /// `rhythm` planned on the beats as the sink plans it, from units the model makes with

@@ -694,26 +694,37 @@ impl Sink {
             text,
             "utterance accepted"
         );
-        self.queue.push_back(Queued {
+        let queued = Queued {
             id,
             text: text.to_string(),
             duration_s: estimate.seconds,
             units,
             capture_ns: now_ns,
             beats,
-        });
+        };
+        // The answer says how long the robot's own voice will take, at the pace measured
+        // on it. The queue keeps the estimate itself, scaled when the utterance starts by
+        // the pace of that moment.
+        let (expected_s, expected_units) = self.at_voice_pace(&queued);
+        self.queue.push_back(queued);
         // Kept before the answer goes out: an accepted utterance is never lost to a crash.
         self.persist();
-        // The answer says how long the robot's own voice will take, at the pace measured
-        // on it: the pace the beats will be planned at (`start_utterance`). The queue keeps
-        // the estimate itself, scaled when the utterance starts by the pace of that moment.
-        let expected_s = if self.queue.back().is_some_and(|q| q.beats.is_some()) {
-            estimate.seconds * self.voice_rate as f32
-        } else {
-            estimate.seconds
-        };
-        let expected_units = units_needed(expected_s, self.config.pose_rate_hz).max(1);
         SpeechResponse::accepted(id, expected_s, expected_units)
+    }
+
+    /// `q`'s speech length (s) and units at the pace measured on the robot's voice: the
+    /// pace its beats are planned at. Only an utterance timed word by word is planned on
+    /// the voice; the others keep their estimate.
+    fn at_voice_pace(&self, q: &Queued) -> (f32, u32) {
+        if q.beats.is_some() && self.voice_rate != 1.0 {
+            let speech_s = q.duration_s * self.voice_rate as f32;
+            (
+                speech_s,
+                units_needed(speech_s, self.config.pose_rate_hz).max(1),
+            )
+        } else {
+            (q.duration_s, q.units)
+        }
     }
 
     /// A retargeted pose arrived: streamed to the robot when nothing else plays.
@@ -1034,14 +1045,8 @@ impl Sink {
         };
         // A voice measured slower or faster than the estimates: the plan at its pace.
         let plan_rate = self.voice_rate;
-        let (beats, speech_s, units) = match &q.beats {
-            Some(b) if plan_rate != 1.0 => {
-                let speech_s = q.duration_s * plan_rate as f32;
-                let units = units_needed(speech_s, self.config.pose_rate_hz).max(1);
-                (Some(b.scaled(plan_rate as f32)), speech_s, units)
-            }
-            _ => (q.beats.clone(), q.duration_s, q.units),
-        };
+        let (speech_s, units) = self.at_voice_pace(&q);
+        let beats = q.beats.as_ref().map(|b| b.scaled(plan_rate as f32));
         let planned = match self.plan(
             &start,
             units,
